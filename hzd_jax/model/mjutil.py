@@ -16,9 +16,9 @@ def tendon_jacobian(m, d) -> np.ndarray:
 
 
 def full_mass_matrix(m, d) -> np.ndarray:
-    """Dense joint-space inertia (nv, nv) from d.qM (needs mj_forward or mj_crb first)."""
+    """Dense joint-space inertia (nv, nv) incl. armature (needs mj_forward or mj_crb first)."""
     import mujoco
 
     M = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, M, d.qM)
+    mujoco.mj_fullM(m, d, M)
     return M
