@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 
-def _emit(summary: dict, as_json: bool, human: str | None = None) -> None:
+def emit(summary: dict, as_json: bool, human: str | None = None) -> None:
+    """Print the human summary, then (with --json) the JSON summary as the last line."""
     if human:
         print(human)
     if as_json:
@@ -62,7 +63,7 @@ def model_info() -> dict:
 def _cmd_model_info(args) -> int:
     s = model_info()
     human = "\n".join(f"{k:>22}: {v}" for k, v in s.items())
-    _emit(s, args.json, human)
+    emit(s, args.json, human)
     return 0
 
 
@@ -75,7 +76,7 @@ def _cmd_model_build(args) -> int:
         return 2
     out = Path(args.out) if args.out else Path(__file__).resolve().parents[1] / "models"
     s = build.write_model(urdf, out)
-    _emit(s, args.json, f"wrote {s['path']}")
+    emit(s, args.json, f"wrote {s['path']}")
     return 0
 
 
@@ -97,7 +98,7 @@ def _cmd_stand(args) -> int:
     human = (f"{s['engine']}: {'stood' if s['survived'] else 'FELL'} for {s['seconds']} s; pelvis height min "
              f"{s['pelvis_height_min']:.4f} m, achilles residual max {s['constraint_residual_max'] * 1e3:.3f} mm, "
              f"{s['steps_per_second']:.0f} physics steps/s")
-    _emit(s, args.json, human)
+    emit(s, args.json, human)
     return 0 if s["survived"] else 1
 
 
@@ -121,6 +122,15 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_stand)
+
+    # further subcommands live in hzd_jax/commands/<name>.py, each with register(subparsers)
+    import importlib
+    import pkgutil
+
+    from . import commands
+
+    for mod in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        importlib.import_module(f"{commands.__name__}.{mod.name}").register(sub)
     return p
 
 

@@ -1,0 +1,1 @@
+"""The walking controller in JAX (paper Sec. IV)."""

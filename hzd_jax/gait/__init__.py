@@ -1,0 +1,1 @@
+"""HZD gait optimization with CasADi + IPOPT (offline; imports casadi)."""

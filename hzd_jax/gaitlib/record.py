@@ -1,0 +1,174 @@
+"""One optimized gait (a GaitRecord) and the library file: the contract between the
+offline half (CasADi/IPOPT writes them) and the online half (JAX reads them).
+
+Domains: index 0 = left stance, 1 = right stance; each lasts STEP_TIME seconds
+and the phase tau = (t - t_impact) / STEP_TIME runs over [0, 1]. Coordinates of a
+domain are relative to its stance foot: the stance sole is at the origin with
+zero yaw (world-aligned axes).
+
+GaitRecord arrays (coefficients are degree-6 Bézier in tau, 7 coefficients):
+    alpha  (2, 9, 7)   desired outputs y^d, in spec.OUTPUT_NAMES order [rad or m]
+    ddq    (2, 22, 7)  nominal generalized accelerations qacc* (MuJoCo qvel space) [m/s^2, rad/s^2]
+    p_xy   (2, 2, 7)   pelvis x, y position relative to the stance foot [m]
+    v_xy   (2, 2, 7)   pelvis x, y world velocity [m/s]
+    u      (2, 10, 7)  nominal motor torques (motor side, actuator order) [N m]
+    lam    (2, 7, 7)   nominal constraint wrench [achilles L, achilles R, sole fx, fy, fz, my, mz] [N, N m]
+    x0     (2, 45)     initial state (qpos 23, qvel 22) of each domain
+    t      (2, N)      node times [s]; qpos (2, N, 23), qvel (2, N, 22), qacc (2, N, 22),
+                       ctrl (2, N, 10), wrench (2, N, 7): the full trajectory at the nodes
+plus scalars vx, vy [m/s] and the solver's account in `stats`.
+
+The library file (.npz) stacks the arrays of all gaits with leading (n_vx, n_vy)
+axes, adds `solved` (n_vx, n_vy) and per-gait solver statistics, and a JSON
+`meta` string: format version, grid axes, degree, step time, cost weights, the
+model file's sha256 and the code version. Writes are atomic (temp file + rename).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+FORMAT_VERSION = 1
+STEP_TIME = 0.4  # [s] paper Table I
+DEGREE = 6
+COEF_FIELDS = ("alpha", "ddq", "p_xy", "v_xy", "u", "lam")
+COEF_SHAPES = {"alpha": (2, 9, 7), "ddq": (2, 22, 7), "p_xy": (2, 2, 7), "v_xy": (2, 2, 7), "u": (2, 10, 7), "lam": (2, 7, 7)}
+TRAJ_FIELDS = ("t", "qpos", "qvel", "qacc", "ctrl", "wrench")
+STAT_KEYS = ("success", "status", "iterations", "objective", "seconds", "max_constraint_violation",
+             "regression_error_ddq", "dynamics_residual_mujoco")
+
+
+class GaitFileError(ValueError):
+    """A gait or library file is missing, malformed, or built for another model."""
+
+
+@dataclasses.dataclass
+class GaitRecord:
+    vx: float
+    vy: float
+    alpha: np.ndarray
+    ddq: np.ndarray
+    p_xy: np.ndarray
+    v_xy: np.ndarray
+    u: np.ndarray
+    lam: np.ndarray
+    x0: np.ndarray
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+    ctrl: np.ndarray
+    wrench: np.ndarray
+    stats: dict
+    meta: dict
+
+    def validate(self, where: str = "gait") -> None:
+        for k, shp in COEF_SHAPES.items():
+            a = getattr(self, k)
+            if a.shape != shp:
+                raise GaitFileError(f"{where}: field {k!r} has shape {a.shape}, expected {shp}")
+        if self.x0.shape != (2, 45):
+            raise GaitFileError(f"{where}: field 'x0' has shape {self.x0.shape}, expected (2, 45)")
+
+    def save(self, path: str | Path) -> Path:
+        self.validate(str(path))
+        arrays = {k: np.asarray(getattr(self, k)) for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS}
+        arrays["vx"], arrays["vy"] = np.float64(self.vx), np.float64(self.vy)
+        arrays["stats"] = np.array(json.dumps(self.stats, default=float))
+        arrays["meta"] = np.array(json.dumps(self.meta, default=float))
+        return atomic_savez(path, arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "GaitRecord":
+        path = Path(path)
+        z = _open_npz(path)
+        try:
+            kw = {k: z[k] for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS}
+            rec = cls(vx=float(z["vx"]), vy=float(z["vy"]), stats=json.loads(str(z["stats"])),
+                      meta=json.loads(str(z["meta"])), **kw)
+        except KeyError as e:
+            raise GaitFileError(f"{path}: missing key {e}") from e
+        rec.validate(str(path))
+        return rec
+
+
+def _open_npz(path: Path):
+    if not path.exists():
+        raise GaitFileError(f"gait file not found: {path}")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise GaitFileError(f"{path}: not a gait file: {e}") from e
+
+
+def atomic_savez(path: str | Path, arrays: dict) -> Path:
+    """np.savez to path atomically (a crash leaves the old file or none, never half a file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+# ----------------------------------------------------------------------------
+# The library file
+# ----------------------------------------------------------------------------
+def save_library(path: str | Path, vx_axis, vy_axis, records: dict, meta: dict) -> Path:
+    """Write a library file from records {(i, j): GaitRecord} on the grid (vx_axis[i], vy_axis[j]).
+
+    Unsolved grid points are stored as NaN with solved = False.
+    """
+    vx_axis, vy_axis = np.asarray(vx_axis, float), np.asarray(vy_axis, float)
+    n, m = len(vx_axis), len(vy_axis)
+    arrays = {k: np.full((n, m) + shp, np.nan) for k, shp in COEF_SHAPES.items()}
+    arrays["x0"] = np.full((n, m, 2, 45), np.nan)
+    solved = np.zeros((n, m), bool)
+    stats = {k: np.full((n, m), np.nan) for k in STAT_KEYS}
+    for (i, j), r in records.items():
+        if r is None:
+            continue
+        for k in COEF_FIELDS + ("x0",):
+            arrays[k][i, j] = getattr(r, k)
+        solved[i, j] = bool(r.stats.get("success", False))
+        for k in STAT_KEYS:
+            v = r.stats.get(k)
+            if v is not None and not isinstance(v, str):
+                stats[k][i, j] = float(v)
+    arrays.update({f"stat_{k}": v for k, v in stats.items()})
+    arrays["solved"] = solved
+    arrays["vx_axis"], arrays["vy_axis"] = vx_axis, vy_axis
+    full_meta = {"format_version": FORMAT_VERSION, "degree": DEGREE, "step_time": STEP_TIME,
+                 "vx_axis": vx_axis.tolist(), "vy_axis": vy_axis.tolist(), **meta}
+    arrays["meta"] = np.array(json.dumps(full_meta, default=float))
+    return atomic_savez(path, arrays)
+
+
+def load_library_arrays(path: str | Path, model_hash: str | None = None) -> tuple[dict, dict]:
+    """(arrays, meta) of a library file; refuses another format version or another model."""
+    path = Path(path)
+    z = _open_npz(path)
+    try:
+        meta = json.loads(str(z["meta"]))
+    except (KeyError, json.JSONDecodeError) as e:
+        raise GaitFileError(f"{path}: not a gait library (no readable 'meta'): {e}") from e
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise GaitFileError(f"{path}: library format version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
+    if model_hash is not None and meta.get("model_hash") != model_hash:
+        raise GaitFileError(
+            f"{path}: library was built for model {str(meta.get('model_hash'))[:12]}..., "
+            f"but the loaded model is {model_hash[:12]}...: rebuild the library for this model")
+    need = COEF_FIELDS + ("x0", "solved", "vx_axis", "vy_axis")
+    missing = [k for k in need if k not in z.files]
+    if missing:
+        raise GaitFileError(f"{path}: missing arrays {missing}")
+    arrays = {k: z[k] for k in z.files if k != "meta"}
+    return arrays, meta

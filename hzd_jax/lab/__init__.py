@@ -1,0 +1,1 @@
+"""The robustness lab: batched MJX rollouts, sweeps, metrics, reports."""
