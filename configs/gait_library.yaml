@@ -1,0 +1,13 @@
+# The shipped gait library (issue 4; paper Sec. III-C): 19 x 9 = 171 gaits.
+#   hzd gaits build configs/gait_library.yaml [--workers N] [--ray-address ADDR]
+# Relative paths are relative to this file's folder.
+grid:
+  vx: [-0.6, 1.2, 0.1]   # [min, max, step] forward speed [m/s]
+  vy: [-0.4, 0.4, 0.1]   # [min, max, step] lateral speed [m/s]
+solver: hzd_jax.gait.optimize:solve_gait
+solver_options: {}
+out: ../gaits/cassie_library.npz
+build_dir: null          # default: ../gaits/cassie_library.npz.build (per-gait files and status; not committed)
+workers: null            # default: one IPOPT process per core
+max_attempts: 3          # warm starts from up to two neighbours, then a cold start
+ray_address: null        # e.g. "auto" inside a Ray cluster

@@ -1,0 +1,300 @@
+"""The library build's orchestration: config validation, continuation order, retries, parallel
+workers, resume after kill -9, Ray, and the library file's metadata.
+
+The solver here is a cheap *test double* (`double_solver`, defined in this module and named in
+the configs as "tests.test_gaitlib_build:double_solver"): it returns a GaitRecord whose arrays
+are a known function of (vx, vy) and of its warm start, fails where the test scripts it to, and
+logs every finished solve, so that the tests can check what the scheduler asked for. The build
+refuses to write a double's gaits into gaits/ (test_double_cannot_write_shipped_library).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hzd_jax.gaitlib import build as B
+from hzd_jax.gaitlib.config import DEFAULT_OUT, BuildConfig, GridAxis, config_from_dict, load_config
+from hzd_jax.gaitlib.record import COEF_SHAPES, GaitFileError, GaitRecord, load_library_arrays
+
+DOUBLE = "tests.test_gaitlib_build:double_solver"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ----------------------------------------------------------------------------- the test double
+def _coef(vx, vy, shape, salt):
+    """Known arrays: affine in (vx, vy), different per field (bilinear interpolation is exact on them)."""
+    k = np.arange(int(np.prod(shape)), dtype=float).reshape(shape)
+    return salt + 0.5 * k + vx * (1 + 0.01 * k) - 2.0 * vy * (1 - 0.003 * k)
+
+
+def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None, options: dict | None = None) -> GaitRecord:
+    """Test double of hzd_jax.gait.optimize.solve_gait (orchestration tests only).
+
+    options: fail: list of [vx, vy, how] with how = "cold" (cold starts fail), "always",
+    "raise" (raises RuntimeError), or "from vx,vy" (a warm start from that neighbour fails);
+    sleep: seconds per solve; log: file that gets one JSON line per finished solve.
+    """
+    o = dict(options or {})
+    warm = None if warm_start is None else [round(warm_start.vx, 9) + 0.0, round(warm_start.vy, 9) + 0.0]
+    time.sleep(float(o.get("sleep", 0.0)))
+    how = {(round(a, 6), round(b, 6)): h for a, b, h in o.get("fail", [])}.get((round(vx, 6), round(vy, 6)))
+    if how == "raise":
+        raise RuntimeError(f"scripted crash at ({vx}, {vy})")
+    fail = how == "always" or (how == "cold" and warm is None) or (
+        how is not None and how.startswith("from ") and warm is not None
+        and np.allclose([float(x) for x in how[5:].split(",")], warm))
+    n = 5
+    kw = {f: _coef(vx, vy, shp, i) for i, (f, shp) in enumerate(COEF_SHAPES.items())}
+    rec = GaitRecord(vx=vx, vy=vy, x0=_coef(vx, vy, (2, 45), 9.0), t=np.tile(np.linspace(0, 0.4, n), (2, 1)),
+                     qpos=np.zeros((2, n, 23)), qvel=np.zeros((2, n, 22)), qacc=np.zeros((2, n, 22)),
+                     ctrl=np.zeros((2, n, 10)), wrench=np.zeros((2, n, 7)),
+                     stats={"success": not fail, "status": "Infeasible_Problem_Detected" if fail else "Solve_Succeeded",
+                            "iterations": 40 if warm is None else 10 + int(100 * abs(vx) + 50 * abs(vy)),
+                            "objective": 1.0 + vx ** 2 + vy ** 2, "seconds": 0.01, "max_constraint_violation": 1e-9},
+                     meta={"test_double": True, "warm_from": warm, "cost_weights": {"c_u": 1e-4, "c_phi": [20, 1, 30]}},
+                     **kw)
+    if "log" in o:
+        with open(o["log"], "a") as f:
+            f.write(json.dumps({"vx": vx, "vy": vy, "warm": warm, "success": not fail, "pid": os.getpid()}) + "\n")
+    return rec
+
+
+def _cfg(tmp_path, vx=(-0.1, 0.2, 0.1), vy=(-0.1, 0.1, 0.1), **kw) -> BuildConfig:
+    opts = {"log": str(tmp_path / "solves.log"), **kw.pop("solver_options", {})}
+    return BuildConfig(vx=GridAxis(*vx), vy=GridAxis(*vy), solver=DOUBLE, solver_options=opts,
+                       out=tmp_path / "lib.npz", **kw)
+
+
+def _log(tmp_path) -> list[dict]:
+    p = tmp_path / "solves.log"
+    return [json.loads(s) for s in p.read_text().splitlines()] if p.exists() else []
+
+
+# ----------------------------------------------------------------------------- config
+def test_config_file_round_trip_and_defaults(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("grid:\n  vx: [-0.2, 0.3, 0.1]\n  vy: [0.0, 0.0, 0.1]\nsolver: a.b:c\nout: sub/lib.npz\nworkers: 2\n")
+    c = load_config(p)
+    np.testing.assert_allclose(c.vx_axis, [-0.2, -0.1, 0.0, 0.1, 0.2, 0.3])
+    np.testing.assert_allclose(c.vy_axis, [0.0])
+    assert c.out == (tmp_path / "sub" / "lib.npz").resolve() and c.resolved_build_dir == Path(str(c.out) + ".build")
+    assert (c.workers, c.max_attempts, c.solver) == (2, 3, "a.b:c")
+    d = BuildConfig()
+    assert (len(d.vx_axis), len(d.vy_axis)) == (19, 9) and d.out == DEFAULT_OUT
+    assert d.vx_axis[0] == -0.6 and d.vx_axis[-1] == 1.2 and d.vy_axis[0] == -0.4 and d.vy_axis[-1] == 0.4
+    shipped = load_config(ROOT / "configs" / "gait_library.yaml")
+    assert shipped.out == DEFAULT_OUT and shipped.solver == "hzd_jax.gait.optimize:solve_gait"
+    assert (len(shipped.vx_axis), len(shipped.vy_axis)) == (19, 9)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("grid:\n  vx: [0.0, 0.25, 0.1]\n", "grid.vx"),
+    ("grid:\n  vy: [0.4, -0.4, 0.1]\n", "grid.vy"),
+    ("grid:\n  vz: [0, 1, 0.1]\n", "grid"),
+    ("workers: -1\n", "workers"),
+    ("workers: two\n", "workers"),
+    ("max_attempts: 0\n", "max_attempts"),
+    ("solver: not_a_path\n", "solver"),
+    ("out: lib.zip\n", "out"),
+    ("speed: 1\n", "speed"),
+])
+def test_config_errors_name_file_and_key(tmp_path, text, key):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(ValueError) as e:
+        load_config(p)
+    assert str(p) in str(e.value) and repr(key)[1:-1] in str(e.value)
+
+
+# ----------------------------------------------------------------------------- scheduling (pure)
+def test_frontier_spreads_from_origin_with_nearest_neighbour_warm_starts():
+    fr = B.Frontier(np.round(np.arange(-2, 4) * 0.1, 9), np.round(np.arange(-1, 2) * 0.1, 9), max_attempts=3)
+    first = fr.ready()
+    assert first == [(fr.index(0.0, 0.0), B.COLD)]  # one seed: the origin, cold
+    order = []
+    while True:
+        r = fr.ready()
+        if not r:
+            break
+        ij, src = r[0]
+        if src is not B.COLD:
+            assert src in fr.neighbours(ij) and src in fr.solved
+            # the warm start is the solved neighbour nearest to (0, 0)
+            assert src == min((n for n in fr.neighbours(ij) if n in fr.solved), key=fr.priority)
+        order.append(ij)
+        fr.record(ij, {"success": True, "warm_from": None if src is B.COLD else list(fr.speed(src))})
+    assert len(order) == 18 and len(set(order)) == 18
+    d = [np.hypot(*fr.speed(ij)) for ij in order]
+    assert d == sorted(d)  # one worker: strictly spreading out from (0, 0)
+
+
+def test_frontier_retries_other_neighbour_then_cold_then_gives_up():
+    fr = B.Frontier(np.array([0.0, 0.1, 0.2]), np.array([-0.1, 0.0]), max_attempts=3)
+    o, a = fr.index(0.0, 0.0), fr.index(0.1, -0.1)
+    for ij in (o, fr.index(0.0, -0.1), fr.index(0.1, 0.0)):
+        fr.record(ij, {"success": True, "warm_from": None})
+    # a = (0.1, -0.1) has solved neighbours (0, -0.1) and (0.1, 0), both 0.1 m/s from the origin
+    # (ties: smaller |vx| first)
+    assert fr.next_option(a) == fr.index(0.0, -0.1)
+    fr.record(a, {"success": False, "warm_from": [0.0, -0.1]})
+    assert fr.next_option(a) == fr.index(0.1, 0.0)
+    fr.record(a, {"success": False, "warm_from": [0.1, 0.0]})
+    assert fr.next_option(a) is B.COLD
+    fr.record(a, {"success": False, "warm_from": None})
+    assert fr.next_option(a) is False and fr.exhausted(a) and a in fr.failed
+
+
+# ----------------------------------------------------------------------------- builds with the double
+def _check_continuation(cfg, log):
+    """Every solve except the first was warm-started from a 4-neighbour solved before it."""
+    fr = B.Frontier(cfg.vx_axis, cfg.vy_axis)
+    done = set()
+    for i, e in enumerate(log):
+        ij = fr.index(e["vx"], e["vy"])
+        if e["warm"] is None:
+            assert i == 0 or e["vx"] ** 2 + e["vy"] ** 2 > 0, e
+        else:
+            src = fr.index(*e["warm"])
+            assert src in fr.neighbours(ij) and src in done, e
+        if e["success"]:
+            done.add(ij)
+
+
+def test_inline_build_solves_grid_once_with_continuation(tmp_path):
+    cfg = _cfg(tmp_path, workers=0)
+    s = B.build(cfg)
+    log = _log(tmp_path)
+    assert s["count"] == 12 and s["solved"] == 12 and s["failed"] == [] and s["executor"] == "inline"
+    assert len(log) == 12 and log[0]["warm"] is None and (log[0]["vx"], log[0]["vy"]) == (0.0, 0.0)
+    assert sum(e["warm"] is None for e in log) == 1
+    _check_continuation(cfg, log)
+    # library contents are the solver's arrays on the grid; metadata complete
+    arrays, meta = load_library_arrays(cfg.out)
+    for i, vx in enumerate(cfg.vx_axis):
+        for j, vy in enumerate(cfg.vy_axis):
+            np.testing.assert_array_equal(arrays["alpha"][i, j], _coef(vx, vy, (2, 9, 7), 0))
+            np.testing.assert_array_equal(arrays["lam"][i, j], _coef(vx, vy, (2, 7, 7), 5))
+    from hzd_jax.model.assets import file_hash
+
+    assert meta["model_hash"] == file_hash() and meta["degree"] == 6 and meta["step_time"] == 0.4
+    assert meta["cost_weights"] == {"c_u": 1e-4, "c_phi": [20, 1, 30]} and meta["solver"] == DOUBLE
+    assert meta["code_version"]["git_commit"] and meta["vx_axis"] == cfg.vx_axis.tolist()
+    it = np.array([e["warm"] is None and 40 or 10 + int(100 * abs(e["vx"]) + 50 * abs(e["vy"])) for e in log])
+    assert s["iterations"]["max"] == it.max() and s["iterations"]["median"] == np.median(it)
+    # a second run finds everything solved: nothing is solved again
+    s2 = B.build(cfg)
+    assert s2["solved_this_run"] == 0 and s2["attempts_this_run"] == 0 and len(_log(tmp_path)) == 12
+
+
+def test_failures_are_retried_and_recorded(tmp_path):
+    fail = [[0.1, -0.1, "from 0.0,-0.1"], [0.2, 0.1, "always"], [0.0, 0.0, "cold"], [-0.1, 0.1, "raise"]]
+    cfg = _cfg(tmp_path, workers=0, solver_options={"fail": fail})
+    s = B.build(cfg)
+    # the origin fails cold, so the next-nearest gait seeds the build; the origin is then warm-started
+    log = _log(tmp_path)
+    assert log[0]["warm"] is None and (log[0]["vx"], log[0]["vy"]) == (0.0, 0.0) and not log[0]["success"]
+    assert log[1]["warm"] is None and log[1]["success"]
+    st = json.loads(B.status_path(cfg.resolved_build_dir, 0.0, 0.0).read_text())
+    assert [a["success"] for a in st["attempts"]] == [False, True] and st["attempts"][1]["warm_from"] is not None
+    # (0.1, -0.1): the warm start from (0, -0.1) fails, the one from (0.1, 0) succeeds
+    st = json.loads(B.status_path(cfg.resolved_build_dir, 0.1, -0.1).read_text())
+    assert [(a["warm_from"], a["success"]) for a in st["attempts"]] == [([0.0, -0.1], False), ([0.1, 0.0], True)]
+    # (0.2, 0.1) always fails: both neighbours, then cold, then recorded as failed
+    st = json.loads(B.status_path(cfg.resolved_build_dir, 0.2, 0.1).read_text())
+    assert len(st["attempts"]) == 3 and st["attempts"][-1]["warm_from"] is None and not st["solved"]
+    assert all(a["status"] == "Infeasible_Problem_Detected" for a in st["attempts"])
+    # a solver exception is an attempt's error, not a crash of the build
+    st = json.loads(B.status_path(cfg.resolved_build_dir, -0.1, 0.1).read_text())
+    assert len(st["attempts"]) == 3 and "RuntimeError: scripted crash" in st["attempts"][0]["error"]
+    assert s["solved"] == 10 and sorted(s["failed"]) == [[-0.1, 0.1], [0.2, 0.1]]
+    arrays, meta = load_library_arrays(cfg.out)
+    i, j = 3, 2
+    assert not arrays["solved"][i, j] and np.isnan(arrays["alpha"][i, j]).all()
+    assert sorted(s["retried"]) == [[-0.1, 0.1], [0.0, 0.0], [0.1, -0.1], [0.2, 0.1]]
+    from hzd_jax.gaitlib.library import load_library
+
+    with pytest.raises(GaitFileError, match="not solved"):
+        load_library(cfg.out)
+
+
+def test_process_pool_build_two_workers(tmp_path):
+    cfg = _cfg(tmp_path, workers=2, solver_options={"sleep": 0.3})
+    s = B.build(cfg)
+    log = _log(tmp_path)
+    assert s["solved"] == 12 and s["executor"] == "processes" and s["workers"] == 2
+    assert len(log) == 12 and len({(e["vx"], e["vy"]) for e in log}) == 12
+    assert len({e["pid"] for e in log}) == 2 and os.getpid() not in {e["pid"] for e in log}
+    _check_continuation(cfg, log)
+
+
+def test_double_cannot_write_shipped_library(tmp_path):
+    cfg = _cfg(tmp_path, workers=0).replace(out=DEFAULT_OUT.parent / "double.npz")
+    with pytest.raises(ValueError, match="only the project's optimizer"):
+        B.build(cfg)
+    assert not (DEFAULT_OUT.parent / "double.npz").exists()
+
+
+def test_build_dir_of_other_solver_options_is_refused(tmp_path):
+    cfg = _cfg(tmp_path, vx=(0.0, 0.0, 0.1), vy=(0.0, 0.0, 0.1), workers=0)
+    B.build(cfg)
+    with pytest.raises(ValueError, match="solver_options"):
+        B.build(cfg.replace(solver_options={"sleep": 0.0}))
+
+
+_BUILD_SCRIPT = """
+import sys, json
+from pathlib import Path
+from hzd_jax.gaitlib.build import build
+from hzd_jax.gaitlib.config import BuildConfig, GridAxis
+cfg = BuildConfig(vx=GridAxis(-0.1, 0.2, 0.1), vy=GridAxis(-0.1, 0.1, 0.1), solver={solver!r},
+                  solver_options={opts!r}, out=Path({out!r}), workers=2)
+s = build(cfg, progress=lambda m: print(m, flush=True))
+print(json.dumps({{"solved": s["solved"], "this_run": s["solved_this_run"], "before": s["solved_before"]}}))
+"""
+
+
+def test_resume_after_kill_9(tmp_path):
+    """Really kill -9 a running build (2 worker processes) mid-way, then resume it."""
+    opts = {"log": str(tmp_path / "solves.log"), "sleep": 0.8}
+    script = _BUILD_SCRIPT.format(solver=DOUBLE, opts=opts, out=str(tmp_path / "lib.npz"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    bd = tmp_path / "lib.npz.build"
+    t0 = time.time()
+    while len(list(bd.glob("gait_*.npz"))) < 4 and time.time() - t0 < 120:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGKILL)
+    p.wait(30)
+    n_killed = len(list(bd.glob("gait_*.npz")))
+    assert 4 <= n_killed < 12
+    time.sleep(1.5)  # orphaned workers (if any survived) would finish their solves now
+    assert len(list(bd.glob("gait_*.npz"))) == n_killed, "workers outlived their killed parent"
+    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["solved"] == 12 and s["before"] == n_killed and s["this_run"] == 12 - n_killed
+    log = _log(tmp_path)
+    ok = [(e["vx"], e["vy"]) for e in log if e["success"]]
+    assert len(ok) == 12 and len(set(ok)) == 12  # no gait solved twice, none lost
+    # every gait's status has exactly one success
+    for g in bd.glob("gait_*.json"):
+        assert sum(a["success"] for a in json.loads(g.read_text())["attempts"]) == 1
+
+
+def test_ray_local_runtime(tmp_path):
+    pytest.importorskip("ray")
+    cfg = _cfg(tmp_path, vx=(0.0, 0.2, 0.1), vy=(-0.1, 0.0, 0.1), workers=2)
+    s = B.build(cfg, use_ray=True)
+    log = _log(tmp_path)
+    assert s["executor"] == "ray" and s["solved"] == 6 and len(log) == 6
+    assert os.getpid() not in {e["pid"] for e in log}
+    _check_continuation(cfg, log)
