@@ -81,8 +81,8 @@ class GaitLibrary:
         clamped to the grid's box and `clamped` is True."""
         def axis_weights(v, axis):
             a = np.asarray(axis)
-            if len(a) == 1:
-                return 0, 0, jnp.zeros_like(v), jnp.zeros((), bool)
+            if len(a) == 1:  # a single grid value: any other speed is outside the grid
+                return 0, 0, jnp.zeros_like(v, dtype=float), jnp.abs(v - a[0]) > 1e-6
             lo, step = a[0], a[1] - a[0]
             x = (v - lo) / step
             clamped = (x < -1e-6) | (x > len(a) - 1 + 1e-6)
