@@ -490,6 +490,7 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
     if workers < 0:
         raise ValueError(f"workers: expected an integer >= 0, got {workers}")
     _check_destination(cfg)
+    resolve_solver(cfg.solver)  # fail fast on a wrong name (the workers import it again)
     model_hash = file_hash()
     bd = _open_build_dir(cfg, model_hash)
     say = progress or (lambda s: None)

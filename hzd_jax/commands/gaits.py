@@ -1,0 +1,78 @@
+"""`hzd gaits ...`: build, inspect and plot gait libraries.
+
+    hzd gaits build CONFIG [--workers N] [--ray-address ADDR | --ray-local] [--json]
+    hzd gaits info LIBRARY [--json]
+    hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
+
+`build` resumes an interrupted build of the same config (per-gait files in the build
+directory); it exits 0 when every gait converged, 1 when some failed, 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def _cmd_build(args) -> int:
+    from hzd_jax.cli import emit
+    from hzd_jax.gaitlib.build import build
+    from hzd_jax.gaitlib.config import load_config
+    from hzd_jax.gaitlib.summary import format_summary
+
+    cfg = load_config(args.config)
+    if args.workers is not None and args.workers < 0:
+        raise ValueError(f"--workers: expected an integer >= 0, got {args.workers}")
+    try:
+        s = build(cfg, workers=args.workers, ray_address=args.ray_address, use_ray=args.ray_local,
+                  progress=lambda m: print(m, file=sys.stderr, flush=True))
+    except KeyboardInterrupt:
+        print(f"hzd gaits build: interrupted; run the same command again to resume "
+              f"(solved gaits are kept in {cfg.resolved_build_dir})", file=sys.stderr)
+        return 130
+    emit(s, args.json, format_summary(s))
+    return 0 if s["solved"] == s["count"] else 1
+
+
+def _cmd_info(args) -> int:
+    from hzd_jax.cli import emit
+    from hzd_jax.gaitlib.summary import format_summary, library_file_summary
+
+    s = library_file_summary(args.library)
+    emit(s, args.json, format_summary(s))
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from hzd_jax.cli import emit
+    from hzd_jax.gaitlib.plots import plot_library
+
+    s = plot_library(args.library, args.out, domain=args.domain)
+    emit(s, args.json, "wrote " + ", ".join(s["files"]))
+    return 0
+
+
+def register(subparsers) -> None:
+    g = subparsers.add_parser("gaits", help="gait libraries: build, info, plot").add_subparsers(
+        dest="gaits_command", required=True)
+
+    a = g.add_parser("build", help="build (or resume) a gait library from a config file")
+    a.add_argument("config", help="YAML build config, e.g. configs/gait_library.yaml")
+    a.add_argument("--workers", type=int, default=None,
+                   help="solver processes (default: the config's, else one per core; 0: in this process)")
+    r = a.add_mutually_exclusive_group()
+    r.add_argument("--ray-address", default=None, help="distribute over a Ray cluster (ray.init(address=...))")
+    r.add_argument("--ray-local", action="store_true", help="use a local Ray runtime with --workers CPUs")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_build)
+
+    a = g.add_parser("info", help="grid, converged count and solver statistics of a library file")
+    a.add_argument("library", help="library file (.npz)")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_info)
+
+    a = g.add_parser("plot", help="the paper's Fig. 4 and Fig. 5 for a library file")
+    a.add_argument("library", help="library file (.npz)")
+    a.add_argument("--out", required=True, help="output folder")
+    a.add_argument("--domain", type=int, choices=(0, 1), default=0, help="stance domain: 0 left, 1 right")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_plot)
