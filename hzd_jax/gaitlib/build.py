@@ -262,6 +262,7 @@ def run_task(task: dict) -> str:
         except Exception as e:  # the attempt failed; the build goes on (retry from another start)
             attempt["error"] = f"{type(e).__name__}: {e}"
         attempt["wall_seconds"] = time.perf_counter() - t0
+        attempt["finished"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
         _append_attempt(spath, vx, vy, attempt)
     return str(spath)
 
@@ -516,6 +517,7 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
         else:
             ex = _Processes(workers)
         t0 = time.perf_counter()
+        started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
         attempts_run = 0
         interrupted = False
         in_flight: dict = {}
@@ -567,9 +569,13 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
         finally:
             ex.close(interrupted=interrupted)
         wall = time.perf_counter() - t0
+        run = {"started": started, "wall_seconds": wall, "solved_before": n_before,
+               "solved_this_run": len(fr.solved) - n_before, "attempts_this_run": attempts_run,
+               "workers": ex.slots, "executor": ex.name, "host": socket.gethostname(), "cpu_count": os.cpu_count()}
+        with open(bd / "runs.jsonl", "a") as f:  # one line per completed run (the benchmark sums them)
+            f.write(json.dumps(run) + "\n")
         summary = assemble(cfg, fr, bd, model_hash)
-        summary.update({"wall_seconds": wall, "solved_before": n_before, "solved_this_run": len(fr.solved) - n_before,
-                        "attempts_this_run": attempts_run, "workers": ex.slots, "executor": ex.name})
+        summary.update(run)
         return summary
     finally:
         lockf.close()
