@@ -1,0 +1,80 @@
+"""`hzd sweep`, `hzd report`, `hzd render`: the robustness lab from the command line.
+
+    hzd sweep CONFIG --out RUN_DIR [--resume] [--json]
+    hzd report RUN_DIR [--no-video] [--json]
+    hzd render RUN_DIR [--which worst|median|best] [--json]
+
+The same from Python: hzd_jax.lab.sweep.run_sweep, hzd_jax.lab.report.make_report,
+hzd_jax.lab.render.render_rollout.
+"""
+
+from __future__ import annotations
+
+import os
+
+# before jax / mujoco are imported: XLA CPU settings of PITFALLS.md, headless OpenGL for mujoco.Renderer
+os.environ.setdefault(
+    "XLA_FLAGS",
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
+)
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def _cmd_sweep(args) -> int:
+    from ..cli import emit
+    from ..lab.config import load_config
+    from ..lab.sweep import run_sweep
+
+    cfg = load_config(args.config)
+    s = run_sweep(cfg, args.out, resume=args.resume, progress=not args.no_progress, config_path=str(args.config))
+    rate = s["rollouts_per_s"]
+    human = (f"{cfg.name}: {s['rollouts']} rollouts, survival {s['survival_rate']:.1%}, causes {s['causes']}, "
+             f"{s['seconds']:.1f} s ({s['chunks_run']} chunks run, {s['chunks_skipped']} skipped; "
+             f"compile {sum(s['compile_seconds'].values()):.1f} s; "
+             + (f"{rate:.2f} rollouts/s, {s['physics_steps_per_s']:.0f} physics steps/s" if rate else "nothing to run")
+             + f"); results in {s['results']}")
+    emit(s, args.json, human)
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from ..cli import emit
+    from ..lab.report import make_report
+
+    s = make_report(args.run_dir, render=not args.no_video)
+    human = f"wrote {s['report']} ({s['bytes'] / 1e6:.1f} MB, {len(s['pngs'])} PNGs, videos {s['videos']})"
+    if s["render_error"]:
+        human += f"\nno video: {s['render_error']}"
+    emit(s, args.json, human)
+    return 0
+
+
+def _cmd_render(args) -> int:
+    from ..cli import emit
+    from ..lab.render import render_rollout
+
+    s = render_rollout(args.run_dir, args.which)
+    emit(s, args.json, f"rendered rollout {s['rollout']} ({args.which}): {s['gif']}, {s['tiles']}")
+    return 0
+
+
+def register(sub) -> None:
+    a = sub.add_parser("sweep", help="run a robustness sweep (batched MJX rollouts) from a config file")
+    a.add_argument("config", help="sweep config (.yaml, .toml or .json; see configs/)")
+    a.add_argument("--out", required=True, help="run directory (results, trajectories, provenance)")
+    a.add_argument("--resume", action="store_true", help="continue an interrupted run: skip finished chunks")
+    a.add_argument("--no-progress", action="store_true", help="no progress bar")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_sweep)
+
+    a = sub.add_parser("report", help="write the HTML report (and PNGs, video) of a sweep run")
+    a.add_argument("run_dir", help="run directory of `hzd sweep`")
+    a.add_argument("--no-video", action="store_true", help="skip rendering the worst/best rollouts")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_report)
+
+    a = sub.add_parser("render", help="render a stored rollout of a sweep run (GIF + tiles) headless")
+    a.add_argument("run_dir", help="run directory of `hzd sweep`")
+    a.add_argument("--which", choices=("worst", "median", "best"), default="worst")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_render)

@@ -1,0 +1,405 @@
+"""Sweep configuration: typed, frozen, validated objects loaded from YAML/TOML/JSON files.
+
+A sweep varies named per-rollout parameters (`PARAMS`, e.g. ``push.force``). Every
+parameter has a default; a config fixes some (`fixed`), puts some on a Cartesian
+`grid`, and draws some at random (`random`, seeded). With both a grid and random
+axes, every grid point is combined with each of the `random.n` draws.
+
+Bad input raises `ConfigError` (a ValueError) with one message naming the file,
+the key and what was expected, e.g.
+
+    configs/x.yaml: key 'grid.plant.mass_scale[1]': expected a number in (0, 10], got -1.0
+
+The walking controller adds its own entry to the `controller` union (its `kind`,
+gains, library path); the standing PD hold is the controller that ships now.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import pydantic
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class ConfigError(ValueError):
+    """A config file is malformed; the message names the file, the key and what was expected."""
+
+
+# ------------------------------------------------------------------ parameters
+@dataclasses.dataclass(frozen=True)
+class ParamSpec:
+    """One sweepable per-rollout parameter.
+
+    default: value when the config does not set it.
+    low, high: allowed closed range (low_open: low itself excluded).
+    integer: value must be an integer.
+    choices: allowed values of a categorical parameter (then low/high are unused).
+    unit, doc: for reports and error messages.
+    """
+
+    default: Any
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    integer: bool = False
+    choices: tuple = ()
+    unit: str = "-"
+    doc: str = ""
+
+    def expected(self) -> str:
+        if self.choices:
+            return f"one of {list(self.choices)}"
+        kind = "an integer" if self.integer else "a number"
+        lo = "(" if self.low_open else "["
+        return f"{kind} in {lo}{self.low:g}, {self.high:g}]"
+
+    def check(self, value, where: str) -> Any:
+        """The value if it is allowed, else ConfigError naming `where`."""
+        if self.choices:
+            if value not in self.choices:
+                raise ConfigError(f"{where}: expected {self.expected()}, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected {self.expected()}, got {value!r}")
+        if self.integer and float(value) != int(value):
+            raise ConfigError(f"{where}: expected {self.expected()}, got {value!r}")
+        v = float(value)
+        bad_low = v <= self.low if self.low_open else v < self.low
+        if not math.isfinite(v) or bad_low or v > self.high:
+            raise ConfigError(f"{where}: expected {self.expected()}, got {value!r}")
+        return int(value) if self.integer else v
+
+
+#: Maximum control delay [control steps] (static size of the delay buffer).
+MAX_DELAY = 20
+
+#: The sweepable parameters, by name. Units: SI, angles of terrain and pushes in degrees.
+PARAMS: dict[str, ParamSpec] = {
+    # commanded speed (constant over the rollout; `joystick` replaces it with random schedules)
+    "command.vx": ParamSpec(0.0, -3.0, 3.0, unit="m/s", doc="commanded forward speed"),
+    "command.vy": ParamSpec(0.0, -3.0, 3.0, unit="m/s", doc="commanded lateral speed"),
+    # controller gains, as scales of the controller's own (per-output) gains
+    "gains.kp_scale": ParamSpec(1.0, 0.0, 10.0, unit="-", doc="scale of every K_p"),
+    "gains.kd_scale": ParamSpec(1.0, 0.0, 10.0, unit="-", doc="scale of every K_d"),
+    # terrain (geometry; 'kind' selects the scene, the rest are batched model fields)
+    "terrain.kind": ParamSpec("flat", choices=("flat", "slope", "step", "rough"), doc="ground type"),
+    "terrain.slope": ParamSpec(0.0, -30.0, 30.0, unit="deg", doc="(slope) incline about world y, + climbs along +x"),
+    "terrain.step_height": ParamSpec(0.0, -0.3, 0.3, unit="m", doc="(step) + step-up, - step-down"),
+    "terrain.step_distance": ParamSpec(0.5, 0.2, 5.0, unit="m", doc="(step) x of the step edge"),
+    "terrain.amplitude": ParamSpec(0.0, 0.0, 0.15, unit="m", doc="(rough) peak-to-peak bump height"),
+    "terrain.wavelength": ParamSpec(1.0, 0.2, 10.0, low_open=False, unit="m", doc="(rough) shortest bump wavelength"),
+    "terrain.seed": ParamSpec(0, 0, 2**31 - 1, integer=True, doc="(rough) seed of the bump phases"),
+    # pushes on the pelvis (world-horizontal force)
+    "push.force": ParamSpec(0.0, 0.0, 2000.0, unit="N", doc="push force magnitude"),
+    "push.direction": ParamSpec(0.0, -360.0, 360.0, unit="deg", doc="push azimuth, 0 = +x (forward), 90 = +y (left)"),
+    "push.duration": ParamSpec(0.1, 0.0, 5.0, unit="s", doc="push duration"),
+    "push.time": ParamSpec(1.0, 0.0, 1000.0, unit="s", doc="earliest push start"),
+    "push.phase": ParamSpec(0.0, 0.0, 1.0, unit="-", doc="push starts at the first phase >= this after push.time"),
+    # plant vs controller mismatch (the controller keeps the nominal model)
+    "plant.mass_scale": ParamSpec(1.0, 0.0, 10.0, low_open=True, doc="body masses and inertias x this"),
+    "plant.inertia_scale": ParamSpec(1.0, 0.0, 10.0, low_open=True, doc="body inertias x this (on top of mass_scale)"),
+    "plant.spring_scale": ParamSpec(1.0, 0.0, 10.0, low_open=True, doc="shin and heel-spring stiffness x this"),
+    "plant.friction": ParamSpec(1.0, 0.0, 5.0, low_open=True, doc="sliding friction of feet and ground"),
+    "plant.motor_scale": ParamSpec(1.0, 0.0, 10.0, doc="motor strength (actuator gear) x this"),
+    "plant.damping_scale": ParamSpec(1.0, 0.0, 100.0, doc="joint damping x this"),
+    # sensing
+    "sensing.qpos_noise": ParamSpec(0.0, 0.0, 1.0, unit="rad or m", doc="std of white noise on measured qpos"),
+    "sensing.qvel_noise": ParamSpec(0.0, 0.0, 100.0, unit="rad/s or m/s", doc="std of white noise on measured qvel"),
+    "sensing.delay": ParamSpec(0, 0, MAX_DELAY, integer=True, unit="control steps", doc="measurement delay (1 step = 1 ms)"),
+}
+
+
+# ------------------------------------------------------------------ typed sections
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class StandControllerConfig(_Strict):
+    """The standing joint PD hold of hzd_jax.sim.stand (keyframe ctrl feedforward + joint PD).
+
+    kp, kd: joint-side gains per actuated joint (hip roll, hip yaw, hip pitch, knee, foot), both legs
+    [N m/rad], [N m s/rad]; None = hzd_jax.sim.stand.STAND_KP / STAND_KD.
+    """
+
+    kind: Literal["stand"] = "stand"
+    kp: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)],
+              Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] | None = None
+    kd: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)],
+              Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] | None = None
+
+
+#: The controller union; the walking controller adds its config class here (discriminated by `kind`).
+ControllerConfig = Annotated[Union[StandControllerConfig], Field(discriminator="kind")]
+
+
+class FailureConfig(_Strict):
+    """When a rollout counts as failed.
+
+    min_height: pelvis height above the lowest foot contact point [m] below which it has fallen.
+    max_tilt_deg: pelvis tilt (angle of its z axis from vertical) above which it has fallen [deg].
+    joint_limit_margin: a leg joint beyond its range by more than this has hit a joint limit [rad].
+    max_speed: any |qvel| above this counts as an exploding (NaN-class) rollout [rad/s or m/s].
+    """
+
+    min_height: float = Field(0.55, gt=0, le=1.2)
+    max_tilt_deg: float = Field(60.0, gt=0, le=180)
+    joint_limit_margin: float = Field(0.05, ge=0, le=1.0)
+    max_speed: float = Field(200.0, gt=0)
+
+
+class UniformDist(_Strict):
+    """U(low, high)."""
+
+    dist: Literal["uniform"]
+    low: float
+    high: float
+
+
+class NormalDist(_Strict):
+    """N(mean, std^2), clipped to the parameter's allowed range."""
+
+    dist: Literal["normal"]
+    mean: float
+    std: float = Field(ge=0)
+
+
+class ChoiceDist(_Strict):
+    """Uniform choice among values."""
+
+    dist: Literal["choice"]
+    values: tuple[Any, ...] = Field(min_length=1)
+
+
+class IntUniformDist(_Strict):
+    """Integer uniform on {low, ..., high}."""
+
+    dist: Literal["randint"]
+    low: int
+    high: int
+
+
+Distribution = Annotated[Union[UniformDist, NormalDist, ChoiceDist, IntUniformDist], Field(discriminator="dist")]
+
+
+class RandomConfig(_Strict):
+    """Seeded random sampling: n draws of each axis from its distribution."""
+
+    n: int = Field(ge=1, le=10_000_000)
+    axes: dict[str, Distribution] = Field(default_factory=dict)
+
+
+class JoystickConfig(_Strict):
+    """Random joystick schedules: piecewise-constant commands, a new one every hold seconds,
+    vx ~ U(vx[0], vx[1]), vy ~ U(vy[0], vy[1]) (replaces command.vx / command.vy)."""
+
+    hold: float = Field(2.0, gt=0)
+    vx: tuple[float, float] = (0.0, 0.0)
+    vy: tuple[float, float] = (0.0, 0.0)
+
+
+class SweepConfig(_Strict):
+    """A robustness sweep.
+
+    name: label of the run.
+    seed: the one seed of every random draw (parameters, sensor noise, joystick schedules).
+    duration: simulated time per rollout [s].
+    chunk_size: rollouts per batched call (vmap width); a device-memory knob, results do not depend on it.
+    record_hz: rate of the stored trajectories of chosen rollouts [Hz] (divides 1000).
+    controller: which controller and its static settings.
+    failure: failure thresholds.
+    fixed: parameter values for the whole sweep (override PARAMS defaults).
+    grid: parameter -> list of values (Cartesian product).
+    random: seeded random axes.
+    joystick: random command schedules (None: constant commands).
+    """
+
+    name: str = "sweep"
+    seed: int = Field(0, ge=0)
+    duration: float = Field(4.0, gt=0, le=3600)
+    chunk_size: int = Field(32, ge=1, le=1_000_000)
+    record_hz: float = Field(50.0, gt=0, le=1000)
+    controller: ControllerConfig = Field(default_factory=StandControllerConfig)
+    failure: FailureConfig = Field(default_factory=FailureConfig)
+    fixed: dict[str, Any] = Field(default_factory=dict)
+    grid: dict[str, tuple[Any, ...]] = Field(default_factory=dict)
+    random: RandomConfig | None = None
+    joystick: JoystickConfig | None = None
+
+    def n_rollouts(self) -> int:
+        n = 1
+        for v in self.grid.values():
+            n *= len(v)
+        return n * (self.random.n if self.random else 1)
+
+    def swept_axes(self) -> list[str]:
+        return list(self.grid) + (list(self.random.axes) if self.random else [])
+
+
+def default_config() -> SweepConfig:
+    """A sweep of one nominal standing rollout (every parameter at its default)."""
+    return SweepConfig()
+
+
+# ------------------------------------------------------------------ loading
+def _read(path: Path) -> dict:
+    text = path.read_text()
+    suffix = path.suffix.lower()
+    try:
+        if suffix in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        elif suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        elif suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ConfigError(f"{path}: unknown config format {suffix!r}; expected .yaml, .yml, .toml or .json")
+    except ConfigError:
+        raise
+    except Exception as e:  # parser errors of any of the three formats
+        raise ConfigError(f"{path}: could not be parsed: {e}") from e
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+def _loc(loc: tuple) -> str:
+    out = ""
+    for p in loc:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        else:
+            out += ("." if out else "") + str(p)
+    return out
+
+
+def _semantic_checks(cfg: SweepConfig, where: str) -> None:
+    """Checks pydantic cannot express: parameter names, ranges, exclusivity."""
+    seen: dict[str, str] = {}
+    sections = [("fixed", cfg.fixed), ("grid", cfg.grid)] + ([("random.axes", cfg.random.axes)] if cfg.random else [])
+    for section, entries in sections:
+        for name in entries:
+            key = f"{section}.{name}"
+            if name not in PARAMS:
+                raise ConfigError(f"{where}: key '{key}': unknown parameter; expected one of {sorted(PARAMS)}")
+            if name in seen:
+                raise ConfigError(f"{where}: key '{key}': parameter also set in '{seen[name]}'; set it in one place only")
+            seen[name] = key
+    for name, v in cfg.fixed.items():
+        PARAMS[name].check(v, f"{where}: key 'fixed.{name}'")
+    for name, vs in cfg.grid.items():
+        if len(vs) == 0:
+            raise ConfigError(f"{where}: key 'grid.{name}': expected a non-empty list of values")
+        for i, v in enumerate(vs):
+            PARAMS[name].check(v, f"{where}: key 'grid.{name}[{i}]'")
+    if cfg.random:
+        for name, d in cfg.random.axes.items():
+            spec, key = PARAMS[name], f"{where}: key 'random.axes.{name}'"
+            if spec.choices and d.dist != "choice":
+                raise ConfigError(f"{key}: categorical parameter; expected dist 'choice', got {d.dist!r}")
+            if spec.integer and d.dist not in ("choice", "randint"):
+                raise ConfigError(f"{key}: integer parameter; expected dist 'randint' or 'choice', got {d.dist!r}")
+            if d.dist in ("uniform", "randint"):
+                spec.check(d.low, f"{key}.low")
+                spec.check(d.high, f"{key}.high")
+                if d.high < d.low:
+                    raise ConfigError(f"{key}.high: expected >= low ({d.low}), got {d.high}")
+            elif d.dist == "normal":
+                spec.check(d.mean, f"{key}.mean")
+            else:
+                for i, v in enumerate(d.values):
+                    spec.check(v, f"{key}.values[{i}]")
+    if cfg.joystick is not None and ("command.vx" in seen or "command.vy" in seen):
+        raise ConfigError(f"{where}: key 'joystick': random joystick schedules replace command.vx/vy; "
+                          f"remove '{seen.get('command.vx') or seen.get('command.vy')}'")
+    if cfg.joystick is not None:
+        for ax in ("vx", "vy"):
+            lo, hi = getattr(cfg.joystick, ax)
+            for v, k in ((lo, 0), (hi, 1)):
+                PARAMS[f"command.{ax}"].check(v, f"{where}: key 'joystick.{ax}[{k}]'")
+            if hi < lo:
+                raise ConfigError(f"{where}: key 'joystick.{ax}': expected [low, high] with high >= low, got {[lo, hi]}")
+    steps = 1000.0 / cfg.record_hz
+    if abs(steps - round(steps)) > 1e-9:
+        raise ConfigError(f"{where}: key 'record_hz': expected a rate that divides 1000 Hz (e.g. 50, 100), got {cfg.record_hz}")
+    ctrl_steps = cfg.duration * 1000.0
+    if abs(ctrl_steps - round(ctrl_steps)) > 1e-6 or round(ctrl_steps) % round(steps):
+        raise ConfigError(f"{where}: key 'duration': expected a multiple of 1/record_hz = {1 / cfg.record_hz:g} s, got {cfg.duration}")
+    # controller-specific checks (the standing hold cannot follow a speed command)
+    if cfg.controller.kind == "stand":
+        for name in ("command.vx", "command.vy"):
+            vals = list(cfg.grid.get(name, ())) + ([cfg.fixed[name]] if name in cfg.fixed else [])
+            if cfg.random and name in cfg.random.axes:
+                raise ConfigError(f"{where}: key 'random.axes.{name}': the 'stand' controller holds still; expected no speed command")
+            if any(v != 0 for v in vals):
+                raise ConfigError(f"{where}: key '{seen[name]}': the 'stand' controller holds still; expected 0 m/s, got {vals}")
+        if cfg.joystick is not None and any(v != 0 for v in (*cfg.joystick.vx, *cfg.joystick.vy)):
+            raise ConfigError(f"{where}: key 'joystick': the 'stand' controller holds still; expected zero speed ranges")
+
+
+def from_dict(data: dict, where: str = "<config>") -> SweepConfig:
+    """Validate a dict into a SweepConfig; errors name `where` and the key."""
+    try:
+        cfg = SweepConfig.model_validate(data)
+    except pydantic.ValidationError as e:
+        err = e.errors()[0]
+        more = f" (and {e.error_count() - 1} more problems)" if e.error_count() > 1 else ""
+        loc = _loc(err["loc"])
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+            parent = err["loc"][:-1]
+            model = _model_at(parent, data)
+            if model is not None:
+                msg += f"; expected one of {sorted(model.model_fields)}"
+        got = err.get("input")
+        got_s = "" if err["type"] == "missing" else f", got {got!r}"
+        raise ConfigError(f"{where}: key '{loc}': {msg}{got_s}{more}") from None
+    _semantic_checks(cfg, where)
+    return cfg
+
+
+def _model_at(loc: tuple, data: dict):
+    """The pydantic model class at a location (for listing the allowed keys)."""
+    model: Any = SweepConfig
+    node: Any = data
+    for p in loc:
+        if not isinstance(p, str) or model is None:
+            return None
+        f = model.model_fields.get(p)
+        node = node.get(p) if isinstance(node, dict) else None
+        if f is None:
+            return None
+        ann = f.annotation
+        candidates = [a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if p == "controller" and isinstance(node, dict):
+            candidates = [c for c in _controller_classes() if c.model_fields["kind"].default == node.get("kind", "stand")] or candidates
+        model = candidates[0] if candidates else None
+    return model
+
+
+def _controller_classes():
+    return [StandControllerConfig]
+
+
+def load_config(path: str | Path) -> SweepConfig:
+    """Load and validate a sweep config file (.yaml/.yml, .toml or .json)."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file not found: {path}")
+    return from_dict(_read(path), str(path))
+
+
+def resolved(cfg: SweepConfig) -> dict:
+    """The config with every default filled in (what is stored next to the results)."""
+    return json.loads(cfg.model_dump_json())

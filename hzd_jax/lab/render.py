@@ -1,0 +1,94 @@
+"""Headless rendering of stored rollouts with mujoco.Renderer: a GIF and a tile strip (paper Fig. 8).
+
+mujoco picks its OpenGL backend from MUJOCO_GL when it is first imported; the
+`hzd` command sets MUJOCO_GL=egl unless it is set. `render_rollout` raises
+RenderError with the backend's message if no context can be made.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import plant
+
+WHICH = ("worst", "median", "best")
+
+
+class RenderError(RuntimeError):
+    """No OpenGL context (the message says which backend failed and why)."""
+
+
+def load_trajectory(run_dir: Path, which: str) -> dict:
+    path = Path(run_dir) / "trajectories.npz"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no stored trajectories (run `hzd sweep` first)")
+    if which not in WHICH:
+        raise ValueError(f"--which {which!r}: expected one of {list(WHICH)}")
+    z = np.load(path)
+    return {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith(which + "/")}
+
+
+def scene_for(run_dir: Path, rollout: int):
+    """The MjModel of a rollout's scene with its terrain geometry (and plant fields) applied."""
+    from .config import from_dict
+    from .sweep import samples
+
+    cfg = from_dict(json.loads((Path(run_dir) / "config.json").read_text()), str(Path(run_dir) / "config.json"))
+    p = samples(cfg)[rollout]
+    group = plant.GROUPS[p["terrain.kind"]]
+    m = plant.scene_model(group)
+    fields = plant.randomize(m, group, [p])
+    for f, v in fields.items():
+        getattr(m, f)[...] = v[0]
+    return m, p, cfg
+
+
+def render_rollout(run_dir: str | Path, which: str = "worst", width: int = 320, height: int = 240,
+                   fps: float = 25.0, n_tiles: int = 6) -> dict:
+    """Write RUN_DIR/render/<which>.gif and <which>_tiles.png; returns their paths and facts."""
+    import mujoco
+
+    run_dir = Path(run_dir)
+    tr = load_trajectory(run_dir, which)
+    rid = int(tr["rollout"])
+    m, p, cfg = scene_for(run_dir, rid)
+    qpos = tr["qpos"]
+    every = max(1, int(round(cfg.record_hz / fps)))
+    d = mujoco.MjData(m)
+    try:
+        r = mujoco.Renderer(m, height, width)
+    except Exception as e:  # backend failure: say which and why
+        import os
+
+        raise RenderError(f"mujoco.Renderer failed with MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')}: {e}") from e
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.distance, cam.elevation, cam.azimuth = 3.0, -12.0, 90.0
+    frames, valid = [], np.isfinite(qpos).all(axis=1)
+    last_ok = qpos[0]
+    for i in range(0, len(qpos), every):
+        q = qpos[i] if valid[i] else last_ok
+        last_ok = q
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        cam.lookat[:] = (d.qpos[0], d.qpos[1], 0.6)
+        r.update_scene(d, camera=cam)
+        frames.append(r.render().copy())
+    r.close()
+    out = run_dir / "render"
+    out.mkdir(exist_ok=True)
+    import imageio.v3 as iio
+
+    gif = out / f"{which}.gif"
+    tmp = gif.with_name(f".{which}.part.gif")
+    iio.imwrite(tmp, np.stack(frames), duration=1000.0 * every / cfg.record_hz, loop=0)  # [ms] per frame: real time
+    tmp.replace(gif)
+    idx = np.linspace(0, len(frames) - 1, n_tiles).round().astype(int)
+    tiles = np.concatenate([frames[i] for i in idx], axis=1)
+    tile_path = out / f"{which}_tiles.png"
+    iio.imwrite(tile_path, tiles)
+    return {"which": which, "rollout": rid, "gif": str(gif), "tiles": str(tile_path), "frames": len(frames),
+            "tile_times": [float(i * every / cfg.record_hz) for i in idx], "score": float(tr["score"])}

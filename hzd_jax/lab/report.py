@@ -1,0 +1,309 @@
+"""The sweep report: PNGs and one self-contained HTML page (images embedded as base64).
+
+    page = make_report("runs/smoke")      # RUN_DIR/report/index.html and RUN_DIR/report/*.png
+
+Figures: survival over (vx, vy) and along each swept axis (2-D map over the first
+two grid axes), velocity tracking of the worst / median / best rollouts (paper
+Fig. 7-like), phase portraits of the left knee and hip pitch (Fig. 6-like),
+torque distributions against the motor limits, metric histograms, a table of the
+worst cases, the renderings (GIF and tiles, Fig. 8-like) when present, and the
+run's provenance (resolved config, code version, model and library hashes).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..model import spec
+from .config import PARAMS
+from .sweep import read_table
+
+WHICH = ("worst", "median", "best")
+COLORS = {"worst": "tab:red", "median": "tab:blue", "best": "tab:green"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(f".{path.stem}.part.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    tmp.replace(path)
+    _plt().close(fig)
+    return path
+
+
+def _binned(x: np.ndarray, y: np.ndarray, max_levels: int = 10):
+    """(labels, centers, mean y, count) of y over the distinct values of x, or 8 quantile bins."""
+    if x.dtype.kind in "OUS":
+        levels = sorted(set(x.tolist()))
+        return [str(v) for v in levels], np.arange(len(levels)), np.array([y[x == v].mean() for v in levels]), \
+            np.array([(x == v).sum() for v in levels])
+    levels = np.unique(x)
+    if len(levels) <= max_levels:
+        return [f"{v:g}" for v in levels], levels, np.array([y[x == v].mean() for v in levels]), \
+            np.array([(x == v).sum() for v in levels])
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, 9)))
+    b = np.clip(np.digitize(x, edges[1:-1]), 0, len(edges) - 2)
+    c = 0.5 * (edges[:-1] + edges[1:])
+    ok = np.array([(b == i).any() for i in range(len(c))])
+    return ([f"{v:.3g}" for v in c[ok]], c[ok], np.array([y[b == i].mean() for i in range(len(c)) if ok[i]]),
+            np.array([(b == i).sum() for i in range(len(c)) if ok[i]]))
+
+
+def fig_survival_vxvy(t: dict, path: Path) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(4.8, 4))
+    vx, vy, s = t["command.vx"].astype(float), t["command.vy"].astype(float), t["survived"].astype(float)
+    pts = sorted(set(zip(vx.tolist(), vy.tolist())))
+    rate = np.array([s[(vx == a) & (vy == b)].mean() for a, b in pts])
+    cnt = np.array([((vx == a) & (vy == b)).sum() for a, b in pts])
+    sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], c=rate, s=80 + 400 * cnt / cnt.max(),
+                    cmap="RdYlGn", vmin=0, vmax=1, edgecolors="k")
+    for (a, b), r, n in zip(pts, rate, cnt):
+        ax.annotate(f"{r:.0%} of {n}", (a, b), textcoords="offset points", xytext=(0, 12), ha="center", fontsize=8)
+    fig.colorbar(sc, ax=ax, label="survival rate")
+    ax.set_xlabel("commanded $v_x$ [m/s]")
+    ax.set_ylabel("commanded $v_y$ [m/s]")
+    ax.set_title("survival over the commanded speed")
+    ax.margins(0.3)
+    return _save(fig, path)
+
+
+def fig_survival_axes(t: dict, axes: list[str], path: Path) -> Path | None:
+    if not axes:
+        return None
+    plt = _plt()
+    n = len(axes)
+    cols = min(n, 3)
+    rows = int(np.ceil(n / cols))
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    s = t["survived"].astype(float)
+    for a, ax in zip(axes, axs.flat):
+        labels, c, mean, cnt = _binned(t[a], s)
+        ax.plot(np.arange(len(c)), mean, "o-")
+        ax.set_xticks(np.arange(len(c)), labels, rotation=45 if len(c) > 5 else 0, fontsize=8)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel(f"{a} [{PARAMS[a].unit}]")
+        ax.set_ylabel("survival rate")
+        ax.grid(alpha=0.3)
+    for ax in list(axs.flat)[n:]:
+        ax.axis("off")
+    fig.suptitle("survival along each swept axis (random axes: 8 quantile bins)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_survival_map(t: dict, a: str, b: str, path: Path) -> Path:
+    plt = _plt()
+    la, ca, _, _ = _binned(t[a], t["survived"].astype(float))
+    lb, cb, _, _ = _binned(t[b], t["survived"].astype(float))
+    xa, xb = t[a], t[b]
+    grid = np.full((len(lb), len(la)), np.nan)
+    for i, va in enumerate(ca):
+        for j, vb in enumerate(cb):
+            sel = (xa == va) & (xb == vb) if xa.dtype.kind not in "OUS" else (xa == la[i]) & (xb == lb[j])
+            if sel.any():
+                grid[j, i] = t["survived"][sel].mean()
+    fig, ax = plt.subplots(figsize=(5, 4))
+    im = ax.imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+    for i in range(len(la)):
+        for j in range(len(lb)):
+            if np.isfinite(grid[j, i]):
+                ax.text(i, j, f"{grid[j, i]:.0%}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(la)), la)
+    ax.set_yticks(range(len(lb)), lb)
+    ax.set_xlabel(f"{a} [{PARAMS[a].unit}]")
+    ax.set_ylabel(f"{b} [{PARAMS[b].unit}]")
+    fig.colorbar(im, ax=ax, label="survival rate")
+    ax.set_title("survival map")
+    return _save(fig, path)
+
+
+def fig_velocity(traj: dict, dt: float, path: Path) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(3, 1, figsize=(7.5, 6.5), sharex=True)
+    for w, tr in traj.items():
+        tt = np.arange(len(tr["qpos"])) * dt + dt
+        for k, ax in enumerate(axs[:2]):
+            ax.plot(tt, tr["qvel"][:, k], color=COLORS[w], label=f"{w} (rollout {int(tr['rollout'])})")
+            ax.plot(tt, tr["command"][:, k], color=COLORS[w], ls="--", lw=1)
+        axs[2].plot(tt, np.sqrt(np.mean(tr["tracking_error"] ** 2, axis=1)), color=COLORS[w])
+        if tr["push"].any():
+            on = tt[tr["push"].astype(bool)]
+            for ax in axs:
+                ax.axvspan(on.min() - dt, on.max(), color=COLORS[w], alpha=0.08)
+    axs[0].set_ylabel("pelvis $v_x$ [m/s]")
+    axs[1].set_ylabel("pelvis $v_y$ [m/s]")
+    axs[2].set_ylabel("output error RMS")
+    axs[2].set_xlabel("time [s]")
+    axs[0].legend(fontsize=8)
+    axs[0].set_title("velocity tracking (dashed: command; shaded: push)")
+    for ax in axs:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def fig_phase(traj: dict, path: Path) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.8))
+    for ax, j in zip(axs, ("knee", "hip_pitch")):
+        qi, vi = spec.qpos_index("left", j), spec.qvel_index("left", j)
+        for w, tr in traj.items():
+            ax.plot(tr["qpos"][:, qi], tr["qvel"][:, vi], color=COLORS[w], lw=1, label=w)
+        ax.set_xlabel(f"left {j} [rad]")
+        ax.set_ylabel(f"left {j} velocity [rad/s]")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    fig.suptitle("phase portraits")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_torques(t: dict, limits: np.ndarray, path: Path) -> Path:
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(11, 3.8))
+    names = spec.ACTUATOR_NAMES
+    rms = [t[f"tau_rms_{a}"][np.isfinite(t[f"tau_rms_{a}"])] for a in names]
+    peak = [t[f"tau_peak_{a}"][np.isfinite(t[f"tau_peak_{a}"])] / lim for a, lim in zip(names, limits)]
+    axs[0].boxplot(rms, tick_labels=[n.replace("_", "\n", 1) for n in names])
+    axs[0].set_ylabel("joint torque RMS [N m]")
+    axs[1].boxplot(peak, tick_labels=[n.replace("_", "\n", 1) for n in names])
+    axs[1].axhline(1.0, color="r", lw=1)
+    axs[1].set_ylabel("peak |torque| / limit")
+    for ax in axs:
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle("torque distributions over rollouts (joint side)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def fig_hist(t: dict, path: Path) -> Path:
+    plt = _plt()
+    keys = [("vel_rmse", "velocity RMSE [m/s]"), ("out_rmse", "output RMSE"), ("slip", "foot slip [m]"),
+            ("t_survived", "time survived [s]")]
+    fig, axs = plt.subplots(1, 4, figsize=(13, 3))
+    for ax, (k, lab) in zip(axs, keys):
+        v = t[k][np.isfinite(t[k])]
+        ax.hist(v, bins=20)
+        ax.set_xlabel(lab)
+        ax.grid(alpha=0.3)
+    axs[0].set_ylabel("rollouts")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _img(path: Path | None, alt: str) -> str:
+    if path is None or not Path(path).exists():
+        return ""
+    mime = "image/gif" if str(path).endswith(".gif") else "image/png"
+    b64 = base64.b64encode(Path(path).read_bytes()).decode()
+    return f'<figure><img alt="{html.escape(alt)}" src="data:{mime};base64,{b64}"/><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+
+def _table(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in r.values()) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "nan" if not np.isfinite(v) else f"{v:.4g}"
+    return str(v)
+
+
+def make_report(run_dir: str | Path, render: bool = True) -> dict:
+    """Write RUN_DIR/report/index.html (self-contained) and its PNGs; returns a summary."""
+    run_dir = Path(run_dir)
+    res = run_dir / "results.parquet"
+    if not res.exists():
+        raise FileNotFoundError(f"{res}: no results (run `hzd sweep CONFIG --out {run_dir}` first)")
+    t = read_table(res)
+    cfg = json.loads((run_dir / "config.json").read_text())
+    meta = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    out = run_dir / "report"
+    out.mkdir(exist_ok=True)
+    axes = list(cfg.get("grid", {})) + list((cfg.get("random") or {}).get("axes", {}))
+    figs: list[tuple[Path | None, str]] = []
+    figs.append((fig_survival_vxvy(t, out / "survival_vxvy.png"), "survival over the commanded (vx, vy)"))
+    figs.append((fig_survival_axes(t, axes, out / "survival_axes.png"), "survival along each swept axis"))
+    grid_axes = list(cfg.get("grid", {}))
+    if len(grid_axes) >= 2:
+        a, b = grid_axes[:2]
+        figs.append((fig_survival_map(t, a, b, out / "survival_map.png"), f"survival over {a} x {b}"))
+    traj = {}
+    tpath = run_dir / "trajectories.npz"
+    if tpath.exists():
+        z = np.load(tpath)
+        traj = {w: {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith(w + "/")} for w in WHICH}
+        dt = 1.0 / cfg["record_hz"]
+        figs.append((fig_velocity(traj, dt, out / "velocity_tracking.png"), "velocity and output tracking (Fig. 7-like)"))
+        figs.append((fig_phase(traj, out / "phase_portraits.png"), "phase portraits of the left knee and hip pitch (Fig. 6-like)"))
+    from ..model import assets
+
+    m = assets.load_model("flat")
+    limits = m.actuator_ctrlrange[:, 1] * m.actuator_gear[:, 0]
+    figs.append((fig_torques(t, limits, out / "torques.png"), "torque distributions (joint side; limit = nominal motor limit x gear)"))
+    figs.append((fig_hist(t, out / "metrics.png"), "metric distributions"))
+    # renderings
+    videos, render_error = [], None
+    if render and traj:
+        from .render import RenderError, render_rollout
+
+        for w in ("worst", "best"):
+            try:
+                videos.append(render_rollout(run_dir, w))
+            except RenderError as e:
+                render_error = str(e)
+                break
+    for w in WHICH:
+        for suffix, what in ((".gif", "video"), ("_tiles.png", "tiles")):
+            p = run_dir / "render" / f"{w}{suffix}"
+            if p.exists():
+                figs.append((p, f"{w} rollout ({what})"))
+    # worst cases
+    order = np.argsort(t["score"], kind="stable")[:10]
+    cols = ["rollout", "cause", "fail_time", "score", "vel_rmse", "out_rmse", "tau_peak", "slip"] + axes
+    worst = [{c: (t[c][i].item() if hasattr(t[c][i], "item") else t[c][i]) for c in cols} for i in order]
+    surv = float(np.mean(t["survived"]))
+    causes = {k: int(v) for k, v in zip(*np.unique(t["cause"], return_counts=True))}
+    summary_rows = [{"rollouts": len(t["rollout"]), "survival rate": f"{surv:.1%}", "causes": causes,
+                     "NaN rollouts": int(np.sum(t["nan"])),
+                     "median vel RMSE [m/s]": float(np.nanmedian(t["vel_rmse"])),
+                     "median output RMSE": float(np.nanmedian(t["out_rmse"])),
+                     "median torque RMS [N m]": float(np.nanmedian(t["tau_rms"]))}]
+    prov = {k: meta.get(k) for k in ("code_version", "model_hash", "library_hash", "controller", "date", "env")}
+    css = ("body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}img{max-width:100%}"
+           "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}"
+           "figure{margin:1em 0}pre{background:#f6f6f6;padding:.5em;font-size:11px;overflow-x:auto}")
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(cfg['name'])}</title>"
+             f"<style>{css}</style></head><body>",
+             f"<h1>Sweep report: {html.escape(cfg['name'])}</h1>", _table(summary_rows)]
+    if render_error:
+        parts.append(f"<p><b>No video:</b> {html.escape(render_error)}</p>")
+    parts += [_img(p, c) for p, c in figs]
+    parts += ["<h2>Worst cases</h2>", _table(worst),
+              "<h2>Provenance</h2>", f"<pre>{html.escape(json.dumps(prov, indent=1, default=str))}</pre>",
+              "<h2>Resolved config</h2>", f"<pre>{html.escape(json.dumps(cfg, indent=1))}</pre>", "</body></html>"]
+    page = out / "index.html"
+    tmp = page.with_name(".index.html.part")
+    tmp.write_text("\n".join(parts))
+    tmp.replace(page)
+    return {"report": str(page), "pngs": sorted(str(p) for p, _ in figs if p is not None and str(p).endswith(".png")),
+            "videos": [v["gif"] for v in videos], "render_error": render_error, "rollouts": int(len(t["rollout"])),
+            "survival_rate": surv, "bytes": page.stat().st_size}

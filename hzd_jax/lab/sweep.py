@@ -1,0 +1,410 @@
+"""Running a sweep: sampling the parameters, batched chunked rollouts, atomic per-chunk results, resume.
+
+    summary = run_sweep(load_config("configs/smoke_stand.yaml"), "runs/smoke", resume=False)
+
+RUN_DIR layout:
+
+    config.json          the resolved config (every default filled in)
+    run.json             code version, model hash, library hash, versions, device, timings
+    manifest.json        chunk plan: chunk id -> scene group, rollout ids
+    chunks/chunk_00012.parquet   one row per rollout of the chunk (written atomically, last)
+    chunks/traj_00012.npz        trajectories of the chunk's candidates (worst, best, near-median)
+    results.parquet      all rows, by rollout id
+    trajectories.npz     worst, median and best rollouts' recorded frames
+
+A chunk is finished when its parquet file exists; `resume=True` skips finished
+chunks and runs the rest (the plan is a pure function of the config, so chunks
+and random draws are the same on every run). This module is the sweep's edge:
+it jits the batched rollout (one compiled function per scene group and chunk size).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import itertools
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .config import MAX_DELAY, PARAMS, SweepConfig, resolved
+from .plant import GROUPS
+
+#: Candidates kept per chunk for the median choice.
+N_MEDIAN_CANDIDATES = 3
+
+
+# ------------------------------------------------------------------ sampling
+def _draw(dist, n: int, rng: np.random.Generator, spec) -> list:
+    if dist.dist == "uniform":
+        v = rng.uniform(dist.low, dist.high, n)  # U(low, high)
+    elif dist.dist == "normal":
+        v = rng.normal(dist.mean, dist.std, n)  # N(mean, std^2), clipped to the allowed range
+        v = np.clip(v, spec.low, spec.high)
+    elif dist.dist == "randint":
+        v = rng.integers(dist.low, dist.high + 1, n)  # uniform on {low..high}
+    else:
+        v = [dist.values[i] for i in rng.integers(0, len(dist.values), n)]  # uniform choice
+    return [x.item() if hasattr(x, "item") else x for x in v]
+
+
+def seeds(cfg: SweepConfig) -> dict:
+    """Independent seed sequences per use, all from cfg.seed."""
+    params, joystick, noise = np.random.SeedSequence(cfg.seed).spawn(3)
+    return {"params": params, "joystick": joystick, "noise": int(noise.generate_state(1)[0])}
+
+
+def samples(cfg: SweepConfig) -> list[dict]:
+    """One dict of every parameter per rollout, in rollout-id order (grid point major, random draw minor)."""
+    base = {k: s.default for k, s in PARAMS.items()}
+    for k, v in cfg.fixed.items():
+        base[k] = PARAMS[k].check(v, f"fixed.{k}")
+    names = list(cfg.grid)
+    grid = list(itertools.product(*(cfg.grid[k] for k in names))) or [()]
+    draws: list[dict] = [{}]
+    if cfg.random:
+        ss = seeds(cfg)["params"].spawn(len(cfg.random.axes))
+        cols = {k: _draw(d, cfg.random.n, np.random.default_rng(s), PARAMS[k])
+                for (k, d), s in zip(cfg.random.axes.items(), ss)}
+        draws = [{k: cols[k][i] for k in cols} for i in range(cfg.random.n)]
+    out = []
+    for g in grid:
+        for d in draws:
+            p = dict(base)
+            p.update(zip(names, g))
+            p.update(d)
+            out.append(p)
+    return out
+
+
+def joystick(cfg: SweepConfig, rollout_ids, sample_list) -> np.ndarray:
+    """(n, n_seg, 2) command schedules: constant (command.vx, command.vy), or random segments
+    vx ~ U(joystick.vx), vy ~ U(joystick.vy) drawn per rollout id (independent of chunking)."""
+    hold = cfg.joystick.hold if cfg.joystick else cfg.duration
+    n_seg = max(1, int(np.ceil(cfg.duration / hold - 1e-9)))
+    out = np.zeros((len(rollout_ids), n_seg, 2), np.float32)
+    for i, (rid, p) in enumerate(zip(rollout_ids, sample_list)):
+        if cfg.joystick is None:
+            out[i, :] = (p["command.vx"], p["command.vy"])
+        else:
+            rng = np.random.default_rng([seeds(cfg)["joystick"].entropy, int(rid)])
+            out[i, :, 0] = rng.uniform(*cfg.joystick.vx, n_seg)  # U(vx_lo, vx_hi) per segment
+            out[i, :, 1] = rng.uniform(*cfg.joystick.vy, n_seg)  # U(vy_lo, vy_hi) per segment
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    """One batched call: chunk id, scene group, rollout ids (len <= chunk_size; padded when run)."""
+
+    id: int
+    group: str
+    rollouts: tuple[int, ...]
+
+
+def plan(cfg: SweepConfig, sample_list: list[dict]) -> list[Chunk]:
+    """Chunks grouped by scene structure (one compiled rollout per group), in rollout-id order."""
+    by_group: dict[str, list[int]] = {}
+    for i, p in enumerate(sample_list):
+        by_group.setdefault(GROUPS[p["terrain.kind"]], []).append(i)
+    chunks = []
+    for g, ids in by_group.items():
+        for s in range(0, len(ids), cfg.chunk_size):
+            chunks.append(Chunk(len(chunks), g, tuple(ids[s:s + cfg.chunk_size])))
+    return chunks
+
+
+# ------------------------------------------------------------------ provenance
+def code_version() -> str:
+    """`git describe --always --dirty` of the source tree, else the package version."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        r = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=root,
+                           capture_output=True, text=True, timeout=10)
+        if r.returncode == 0 and r.stdout.strip():
+            return r.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("hzd_jax")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def setup_jax() -> str:
+    """XLA CPU settings of PITFALLS.md and JAX's persistent compilation cache; returns the cache dir."""
+    os.environ.setdefault(
+        "XLA_FLAGS",
+        "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
+    )
+    import jax
+
+    jax.config.update("jax_cpu_enable_async_dispatch", False)
+    cache = os.environ.get("HZD_JAX_CACHE") or str(Path(__file__).resolve().parents[2] / ".jax_cache")
+    try:
+        Path(cache).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        cache = str(Path.home() / ".cache" / "hzd_jax" / "jax")
+        Path(cache).mkdir(parents=True, exist_ok=True)
+    if not jax.config.jax_compilation_cache_dir:
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return jax.config.jax_compilation_cache_dir
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def atomic_write_json(path: Path, obj) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
+
+
+def write_table(path: Path, columns: dict) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    pq.write_table(pa.table(columns), tmp)
+    os.replace(tmp, path)
+
+
+def write_npz(path: Path, arrays: dict) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    with open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    os.replace(tmp, path)
+
+
+def read_table(path: Path) -> dict:
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path)
+    return {c: t.column(c).to_numpy(zero_copy_only=False) for c in t.column_names}
+
+
+# ------------------------------------------------------------------ running
+class _Group:
+    """Compiled batched rollout of one scene group (built lazily, once per run)."""
+
+    def __init__(self, cfg: SweepConfig, group: str, record: bool = True):
+        import jax
+        import jax.numpy as jnp
+        import mujoco
+        from mujoco import mjx
+
+        from . import controller as ctl
+        from . import plant, rollout
+
+        self.cfg, self.group = cfg, group
+        self.m = plant.scene_model(group)
+        self.ids = plant.scene_ids(self.m)
+        self.ctl = ctl.make_controller(cfg.controller, self.m)
+        hold = cfg.joystick.hold if cfg.joystick else cfg.duration
+        self.setup = rollout.make_setup(self.m, self.ids, cfg.duration, cfg.record_hz, cfg.failure, MAX_DELAY, hold, record)
+        d = mujoco.MjData(self.m)
+        mujoco.mj_resetDataKeyframe(self.m, d, self.m.key("stand").id)
+        mujoco.mj_forward(self.m, d)
+        self.dx0 = mjx.put_data(self.m, d)
+        self.run = rollout.make_rollout(self.m, self.setup, self.ctl.controller)
+        self.robot_mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
+        self._fn = None
+        self._jax, self._jnp = jax, jnp
+        self.compile_seconds = 0.0
+
+    def inputs(self, rids: list[int], sample_list: list[dict], noise_seed: int):
+        """(mx, in_axes, dx0 batch, RobotInputs batch, masses) for the given rollouts."""
+        jax, jnp = self._jax, self._jnp
+        from . import plant, rollout
+
+        ps = [sample_list[r] for r in rids]
+        fields = plant.randomize(self.m, self.group, ps)
+        mx, in_axes = plant.batched_model(self.m, fields)
+        q0 = jnp.asarray(plant.initial_qpos(self.m, ps), self.dx0.qpos.dtype)
+        dxb = jax.vmap(lambda q: self.dx0.replace(qpos=q))(q0)
+        n = len(ps)
+        col = lambda k: np.array([p[k] for p in ps], np.float32)  # noqa: E731
+        az = np.deg2rad(col("push.direction"))
+        force = col("push.force")[:, None] * np.stack([np.cos(az), np.sin(az), np.zeros(n)], axis=1)
+        cp = jax.vmap(self.ctl.scale_gains, in_axes=(None, 0, 0))(
+            self.ctl.params, jnp.asarray(col("gains.kp_scale")), jnp.asarray(col("gains.kd_scale")))
+        mass = col("plant.mass_scale") * self.robot_mass
+        base = jax.random.PRNGKey(noise_seed)
+        keys = jax.vmap(lambda r: jax.random.fold_in(base, r))(jnp.asarray(rids, jnp.uint32))
+        robot = rollout.RobotInputs(
+            ctrl_params=cp, commands=jnp.asarray(joystick(self.cfg, rids, ps)),
+            push_force=jnp.asarray(force, jnp.float32), push_time=jnp.asarray(col("push.time")),
+            push_phase=jnp.asarray(col("push.phase")), push_duration=jnp.asarray(col("push.duration")),
+            qpos_noise=jnp.asarray(col("sensing.qpos_noise")), qvel_noise=jnp.asarray(col("sensing.qvel_noise")),
+            delay=jnp.asarray(col("sensing.delay").astype(np.int32)), mass=jnp.asarray(mass), key=keys)
+        return mx, in_axes, dxb, robot, mass
+
+    def __call__(self, mx, in_axes, dxb, robot):
+        jax = self._jax
+        if self._fn is None:
+            t0 = time.perf_counter()
+            self._fn = jax.jit(jax.vmap(self.run, in_axes=(in_axes, 0, 0))).lower(mx, dxb, robot).compile()
+            self.compile_seconds = time.perf_counter() - t0
+        return jax.block_until_ready(self._fn(mx, dxb, robot))
+
+
+def _chunk_path(run_dir: Path, cid: int, kind: str) -> Path:
+    return run_dir / "chunks" / (f"chunk_{cid:05d}.parquet" if kind == "table" else f"traj_{cid:05d}.npz")
+
+
+def _candidates(score: np.ndarray) -> np.ndarray:
+    """Indices (into the chunk) of its worst, best and N_MEDIAN_CANDIDATES nearest its median."""
+    order = np.argsort(score, kind="stable")
+    med = np.argsort(np.abs(score - np.median(score)), kind="stable")[:N_MEDIAN_CANDIDATES]
+    return np.unique(np.concatenate([[order[0], order[-1]], med]))
+
+
+def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepConfig, run_dir: Path,
+              noise_seed: int) -> dict:
+    """Run one chunk (padded to chunk_size with copies of its last rollout) and write its files."""
+    from . import metrics as metrics_mod
+
+    rids = list(chunk.rollouts)
+    n_real = len(rids)
+    padded = rids + [rids[-1]] * (cfg.chunk_size - n_real)
+    mx, in_axes, dxb, robot, mass = group.inputs(padded, sample_list, noise_seed)
+    met, traj = group(mx, in_axes, dxb, robot)
+    met = {f.name: np.asarray(getattr(met, f.name))[:n_real] for f in dataclasses.fields(met)}
+    cols = metrics_mod.finalize(met, cfg.duration, mass[:n_real])
+    table = {"rollout": np.asarray(rids, np.int64), "chunk": np.full(n_real, chunk.id, np.int64),
+             "group": np.array([chunk.group] * n_real)}
+    for k in PARAMS:
+        v = [sample_list[r][k] for r in rids]
+        table[k] = np.array(v) if PARAMS[k].choices else np.asarray(v, np.float64)
+    table.update(cols)
+    cand = _candidates(cols["score"])
+    if traj is not None:
+        arrays = {"rollout": np.asarray(rids)[cand], "score": cols["score"][cand]}
+        for f in traj.__dataclass_fields__:
+            arrays[f] = np.asarray(getattr(traj, f))[cand]
+        write_npz(_chunk_path(run_dir, chunk.id, "traj"), arrays)
+    write_table(_chunk_path(run_dir, chunk.id, "table"), table)  # last: marks the chunk finished
+    return table
+
+
+def _env() -> dict:
+    import jax
+    import mujoco
+
+    return {"jax": jax.__version__, "mujoco": mujoco.__version__, "backend": jax.default_backend(),
+            "devices": [str(d) for d in jax.devices()], "numpy": np.__version__}
+
+
+def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
+              config_path: str | None = None) -> dict:
+    """Run (or resume) a sweep into run_dir; returns the summary (rollouts, survival_rate, seconds, results, ...)."""
+    t_start = time.perf_counter()
+    run_dir = Path(run_dir)
+    res_cfg = resolved(cfg)
+    cfg_file = run_dir / "config.json"
+    if run_dir.exists() and any(run_dir.iterdir()):
+        if not resume:
+            raise ValueError(f"run directory {run_dir} is not empty; pass --resume to continue it or choose another --out")
+        if not cfg_file.exists():
+            raise ValueError(f"{cfg_file}: missing; {run_dir} is not a sweep run directory")
+        old = json.loads(cfg_file.read_text())
+        if old != res_cfg:
+            diff = sorted(k for k in set(old) | set(res_cfg) if old.get(k) != res_cfg.get(k))
+            raise ValueError(f"{cfg_file}: the stored config differs from the given one in keys {diff}; "
+                             "resume needs the same config")
+    (run_dir / "chunks").mkdir(parents=True, exist_ok=True)
+    cache_dir = setup_jax()
+    from ..model import assets
+
+    sample_list = samples(cfg)
+    chunks = plan(cfg, sample_list)
+    noise_seed = seeds(cfg)["noise"]
+    atomic_write_json(cfg_file, res_cfg)
+    atomic_write_json(run_dir / "manifest.json", {
+        "n_rollouts": len(sample_list), "chunk_size": cfg.chunk_size,
+        "chunks": [{"id": c.id, "group": c.group, "rollouts": list(c.rollouts)} for c in chunks]})
+    groups: dict[str, _Group] = {}
+    todo = [c for c in chunks if not _chunk_path(run_dir, c.id, "table").exists()]
+    skipped = len(chunks) - len(todo)
+    n_todo = sum(len(c.rollouts) for c in todo)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(sample_list), initial=len(sample_list) - n_todo, unit="rollout", desc=cfg.name)
+    t_run, n_run, compile_s = 0.0, 0, {}
+    for c in todo:
+        if c.group not in groups:
+            groups[c.group] = _Group(cfg, c.group)
+        t0 = time.perf_counter()
+        run_chunk(groups[c.group], c, sample_list, cfg, run_dir, noise_seed)
+        dt = time.perf_counter() - t0
+        g = groups[c.group]
+        if c.group not in compile_s:
+            compile_s[c.group] = g.compile_seconds
+            dt -= g.compile_seconds
+        t_run += dt
+        n_run += len(c.rollouts)
+        if bar is not None:
+            bar.update(len(c.rollouts))
+            bar.set_postfix({"rollouts/s": f"{n_run / max(t_run, 1e-9):.2f}"})
+    if bar is not None:
+        bar.close()
+    # ---- gather
+    parts = [read_table(_chunk_path(run_dir, c.id, "table")) for c in chunks]
+    table = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    order = np.argsort(table["rollout"], kind="stable")
+    table = {k: v[order] for k, v in table.items()}
+    write_table(run_dir / "results.parquet", table)
+    chosen = gather_trajectories(run_dir, chunks, table)
+    n_ctrl = round(cfg.duration * 1000)
+    lib_hash = groups[next(iter(groups))].ctl.library_hash if groups else None
+    seconds = time.perf_counter() - t_start
+    survival = float(np.mean(table["survived"]))
+    causes = {k: int(v) for k, v in zip(*np.unique(table["cause"], return_counts=True))}
+    summary = {
+        "rollouts": int(len(table["rollout"])), "survival_rate": survival, "seconds": seconds,
+        "results": str(run_dir / "results.parquet"), "run_dir": str(run_dir),
+        "chunks": len(chunks), "chunks_run": len(todo), "chunks_skipped": skipped,
+        "rollouts_run": n_run, "compile_seconds": compile_s, "run_seconds": t_run,
+        "rollouts_per_s": n_run / t_run if t_run > 0 else None,
+        "physics_steps_per_s": n_run * n_ctrl * 2 / t_run if t_run > 0 else None,
+        "causes": causes, "nan_rollouts": int(np.sum(table["nan"])), "trajectories": chosen,
+    }
+    prev = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    atomic_write_json(run_dir / "run.json", {
+        "name": cfg.name, "config_file": config_path, "code_version": code_version(),
+        "model_hash": assets.file_hash(), "library_hash": lib_hash, "controller": cfg.controller.kind,
+        "env": _env(), "compilation_cache": cache_dir,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "sessions": prev.get("sessions", []) + [summary]})
+    return summary
+
+
+def gather_trajectories(run_dir: Path, chunks: list[Chunk], table: dict) -> dict:
+    """trajectories.npz with the global worst and best rollouts and the stored candidate nearest the
+    median score (exact when the median rollout was a chunk candidate). Returns {which: rollout id}."""
+    files = [_chunk_path(run_dir, c.id, "traj") for c in chunks]
+    files = [f for f in files if f.exists()]
+    if not files:
+        return {}
+    cands = [dict(np.load(f)) for f in files]
+    cat = {k: np.concatenate([c[k] for c in cands]) for k in cands[0]}
+    score = cat["score"]
+    med = float(np.median(table["score"]))
+    pick = {"worst": int(np.argmin(score)), "best": int(np.argmax(score)),
+            "median": int(np.argmin(np.abs(score - med)))}
+    out = {}
+    for which, i in pick.items():
+        for k, v in cat.items():
+            out[f"{which}/{k}"] = v[i]
+    write_npz(run_dir / "trajectories.npz", out)
+    return {w: int(cat["rollout"][i]) for w, i in pick.items()}
