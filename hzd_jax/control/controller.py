@@ -1,0 +1,314 @@
+"""The walking controller of the paper's Sec. IV as pure JAX functions.
+
+    controller = WalkingController(nominal, step_time=lib.step_time)
+    state = controller.init(params, obs)
+    motor_ctrl, state, info = controller.step(params, state, obs, lib)
+
+`params` (Params) holds everything a robot of a batch may differ in: output PD
+gains, the commanded velocity, the regulator gains and the torque limits
+(vmappable pytree). The nominal model (NominalModel: tree constants) and the
+control period are static. `obs` (Obs) is what the controller measures.
+
+One control step:
+ 1. Step machine: phase tau = (t - t_impact) / T; an impact is declared when the
+    swing sole comes within `impact_height` of the stance sole's height after
+    tau >= `impact_tau_min` (mid-step), or at tau >= `tau_max` (time fallback).
+    At an impact the legs swap, t_impact = t, and the step average of the current
+    step velocity becomes v_bar_{k-1}, which selects the gait parameters
+    (bilinear interpolation in the library) for the next step.
+ 2. Velocities in the stance-sole yaw frame (the library's frame): v^a the pelvis
+    velocity, p^a the pelvis position relative to the stance sole; the current
+    step velocity v~ = v_bar_{k-1} + (v^a - v*(tau)) (Sec. IV-B).
+ 3. Foot placement (Sec. IV-B): Delta = K~p (v~ - v^d) + K~d (v~ - v_bar_{k-1}),
+    applied to the nominal swing-foot position computed from the desired outputs:
+        px = -L sin(lp + pitch_b^d), py = L sin(lr + roll_b^d), pz = sqrt(L^2 - px^2 - py^2)
+        L' = |(px + Dx, py + Dy, pz)|, lp' = asin(-(px + Dx)/L') - pitch_b^d,
+        lr' = asin((py + Dy)/L') - roll_b^d
+    on the swing leg length (output 4), leg pitch (5) and hip roll (6). In this
+    model a positive hip roll and a negative leg pitch move the foot to +y and +x
+    (measured: d sole_y/d hip_roll = +0.95 m/rad on both legs). The paper does not
+    say how Delta enters at the start of a step; the offset is blended in with
+    s(tau) = 1 - (1 - tau)^4 (a Bezier [0, 1, 1, 1, 1], as in the authors' released
+    code) so that y^d is continuous through the impact; `fp_limit` bounds |Delta|.
+ 4. Outputs: y = y^a(q) - y^d(tau), dy = Jy qd - dy^d/dtau / T.
+ 5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
+    x, y accelerations regulated (Sec. IV-B):
+        qdd^d_xy = qdd*_xy - [k_p (p^a - p*) + k_v (v~ - v^d) + k_i I],  I <- gamma I + dt (v~ - v^d)
+    NOTE the sign: the paper prints "+" for all three terms; with + the k_v term
+    would accelerate a robot that is already too fast. The authors' released code
+    subtracts the terms (negative feedback); we follow it. Constraints: stance sole
+    (5), achilles rods (2), springs of both legs at their current deflection (4).
+ 6. PD (eq. 21): u = u_ff - (dy/dq_m)^+ (K_p y + K_d dy), with dy/dq_m the output
+    Jacobian w.r.t. the 10 motor joints on the stance manifold (stance sole flat,
+    rods closed, springs held), a (9, 10) matrix; (.)^+ the minimum-norm inverse.
+    This gives joint-side torques, divided by the gears for motor torque (as in
+    the authors' released code).
+ 7. Saturation at the motor limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model import spec
+from . import inverse_dynamics as idyn
+from .nominal import NominalModel, select
+
+#: Paper eq. 21, hardware gains, in spec.OUTPUT_NAMES order.
+PAPER_KP = (900.0, 500.0, 300.0, 250.0, 200.0, 200.0, 200.0, 200.0, 25.0)
+PAPER_KD = (12.0, 6.0, 4.0, 6.0, 5.0, 6.0, 4.0, 4.0, 2.0)
+#: Paper Sec. IV-B, floating-base acceleration regulator (x, y).
+PAPER_ACC_KP = (1.25, 1.90)
+PAPER_ACC_KV = (0.80, 0.60)
+PAPER_ACC_KI = (1.90, 0.0)
+PAPER_DECAY = 0.9995
+#: Foot-placement PD gains [s]: the paper gives no values; ours.
+FP_KP = (0.10, 0.10)
+FP_KD = (0.05, 0.05)
+CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
+
+
+def _pytree(cls):
+    """Frozen dataclass whose fields are all pytree leaves (children)."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    jax.tree_util.register_pytree_node(
+        cls, lambda x: (tuple(getattr(x, n) for n in names), None), lambda _, c: cls(*c))
+    cls.replace = lambda self, **kw: dataclasses.replace(self, **kw)
+    return cls
+
+
+@_pytree
+class Obs:
+    """What the controller measures.
+
+    qpos: (23,) generalized positions (spec.py layout) [m, quaternion, rad]
+    qvel: (22,) generalized velocities [m/s, rad/s] (base angular velocity in the body frame)
+    time: () [s]
+    """
+
+    qpos: jax.Array
+    qvel: jax.Array
+    time: jax.Array
+
+
+@_pytree
+class Params:
+    """Per-robot gains and command (all arrays; vmappable).
+
+    kp, kd: (9,) output PD gains, eq. 21 [N m per output unit, N m s per output unit], joint side
+    command: (2,) commanded step velocity v^d (x, y) in the stance-sole yaw frame [m/s]
+    fp_kp, fp_kd: (2,) foot-placement PD gains K~p, K~d [s]
+    fp_limit: (2,) bound on |Delta| [m]
+    acc_kp: (2,) [1/s^2], acc_kv: (2,) [1/s], acc_ki: (2,) [1/s^2]: acceleration regulator
+    acc_decay: () integral decay gamma per control step
+    torque_limit: (10,) motor torque limits [N m] (motor side)
+    impact_height: () swing sole height above the stance sole that counts as touch-down [m]
+    impact_tau_min: () earliest phase at which touch-down is accepted
+    tau_max: () phase at which the step ends in any case (time fallback)
+    """
+
+    kp: jax.Array
+    kd: jax.Array
+    command: jax.Array
+    fp_kp: jax.Array
+    fp_kd: jax.Array
+    fp_limit: jax.Array
+    acc_kp: jax.Array
+    acc_kv: jax.Array
+    acc_ki: jax.Array
+    acc_decay: jax.Array
+    torque_limit: jax.Array
+    impact_height: jax.Array
+    impact_tau_min: jax.Array
+    tau_max: jax.Array
+
+    @classmethod
+    def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
+        a = lambda x: jnp.asarray(np.asarray(x, float), dtype)  # noqa: E731
+        return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
+                   fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
+                   acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
+                   impact_height=a(0.01), impact_tau_min=a(0.5), tau_max=a(1.0))
+
+
+@_pytree
+class CtrlState:
+    """Controller memory (the step machine and the regulators' integrators).
+
+    stance_right: () bool, the stance leg
+    t_impact: () time of the last impact [s]
+    v_last: (2,) v_bar_{k-1}, average current-step velocity v~ of the previous step [m/s]
+    v_sum: (2,) sum of v~ over the current step [m/s]; n_samples: () its count
+    v_int: (2,) decayed integral of (v~ - v^d) [m]
+    n_steps: () int32 impacts so far
+    """
+
+    stance_right: jax.Array
+    t_impact: jax.Array
+    v_last: jax.Array
+    v_sum: jax.Array
+    n_samples: jax.Array
+    v_int: jax.Array
+    n_steps: jax.Array
+
+
+@_pytree
+class Info:
+    """Per-step diagnostics (all float32 unless noted).
+
+    tau: () phase; stance_right: () bool; impact: () bool (an impact this step)
+    y, dy: (9,) output errors [rad or m], [/s]; ya, yd: (9,) actual and desired outputs
+    u_ff, u: (10,) feedforward and total motor torque before saturation [N m]
+    lam: (11,) constraint wrench of the feedforward [N, N m]
+    v_tilde, v_last, delta: (2,) current step velocity, previous step's average [m/s],
+    foot-placement offset [m]; clamped: () bool, v_last outside the library grid
+    """
+
+    tau: jax.Array
+    stance_right: jax.Array
+    impact: jax.Array
+    y: jax.Array
+    dy: jax.Array
+    ya: jax.Array
+    yd: jax.Array
+    u_ff: jax.Array
+    u: jax.Array
+    lam: jax.Array
+    v_tilde: jax.Array
+    v_last: jax.Array
+    delta: jax.Array
+    clamped: jax.Array
+
+
+def _rot2(yaw):
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    return jnp.stack([jnp.stack([c, -s]), jnp.stack([s, c])])
+
+
+class WalkingController:
+    """Sec. IV controller for one nominal model (static); init/step are pure and jittable."""
+
+    def __init__(self, nominal: NominalModel, step_time: float = 0.4, control_dt: float = CONTROL_DT):
+        self.nominal = nominal
+        self.step_time = float(step_time)
+        self.control_dt = float(control_dt)
+        act = np.asarray(spec.ACTUATED_QVEL)
+        self.act = act
+        self.other = np.array([i for i in range(nominal.nv) if i not in set(act.tolist())])
+
+    # ------------------------------------------------------------ state
+    def init(self, params: Params, obs: Obs, stance_right=False, v_last=None) -> CtrlState:
+        """Start a step at obs.time on the given stance leg; v_last selects the first gait (default 0)."""
+        dt = params.kp.dtype
+        v0 = jnp.zeros(2, dt) if v_last is None else jnp.asarray(v_last, dt)
+        return CtrlState(stance_right=jnp.asarray(stance_right, bool), t_impact=jnp.asarray(obs.time, dt),
+                         v_last=v0, v_sum=jnp.zeros(2, dt), n_samples=jnp.zeros((), dt),
+                         v_int=jnp.zeros(2, dt), n_steps=jnp.zeros((), jnp.int32))
+
+    # ------------------------------------------------------------ pieces
+    def desired_outputs(self, gait, stance_right, tau, delta):
+        """(y^d (9,), dy^d/dtau (9,)) with the foot-placement offset delta (2,) blended in by s(tau)."""
+
+        def yd_of(t):
+            a, _, _ = gait.curve("alpha", stance_right, t)
+            tc = jnp.clip(t, 0.0, 1.0)
+            s = 1.0 - (1.0 - tc) ** 4
+            return foot_placement(a, s * delta)
+
+        one = jnp.ones_like(tau)
+        return jax.jvp(yd_of, (tau,), (one,))
+
+    def step(self, params: Params, state: CtrlState, obs: Obs, lib):
+        """(motor ctrl (10,), new state, Info) for one control period."""
+        nm = self.nominal
+        T = self.step_time
+        dtype = obs.qpos.dtype
+        t = jnp.asarray(obs.time, dtype)
+        qpos, qvel = obs.qpos, obs.qvel
+        kl, kr = nm.kinematics_both(qpos)
+
+        # ---- 1. step machine
+        k_now = select(state.stance_right, kr, kl)
+        tau_now = (t - state.t_impact) / T
+        height = k_now.sole_sw[2] - k_now.sole_st[2]
+        impact = ((tau_now >= params.impact_tau_min) & (height <= params.impact_height)) | (tau_now >= params.tau_max)
+        v_avg = state.v_sum / jnp.maximum(state.n_samples, 1.0)
+        stance_right = jnp.where(impact, ~state.stance_right, state.stance_right)
+        t_impact = jnp.where(impact, t, state.t_impact)
+        v_last = jnp.where(impact, v_avg, state.v_last)
+        v_sum = jnp.where(impact, jnp.zeros_like(state.v_sum), state.v_sum)
+        n_samples = jnp.where(impact, 0.0, state.n_samples)
+        tau = (t - t_impact) / T
+        kin = select(stance_right, kr, kl)
+
+        # ---- 2. gait and velocities (stance-sole yaw frame)
+        gait, clamped = lib.interpolate(v_last[0], v_last[1])
+        Rz = _rot2(kin.sole_st_yaw)
+        p_a = Rz.T @ (kin.pelvis[:2] - kin.sole_st[:2])
+        v_a = Rz.T @ qvel[:2]
+        p_star = gait.curve("p_xy", stance_right, tau)[0]
+        v_star = gait.curve("v_xy", stance_right, tau)[0]
+        v_tilde = v_last + (v_a - v_star)
+        vd = params.command
+
+        # ---- 3-4. foot placement and outputs
+        delta = jnp.clip(params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last),
+                         -params.fp_limit, params.fp_limit)
+        yd, dyd_dtau = self.desired_outputs(gait, stance_right, tau, delta)
+        y = kin.y - yd
+        dy = kin.Jy @ qvel - dyd_dtau / T
+
+        # ---- 5. feedforward
+        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
+        ddq = gait.curve("ddq", stance_right, tau)[0]
+        a_xy = ddq[:2] - (params.acc_kp * (p_a - p_star) + params.acc_kv * (v_tilde - vd) + params.acc_ki * v_int)
+        qdd = ddq.at[:2].set(Rz @ a_xy)
+        D = nm.mass_matrix(qpos)
+        H = nm.bias(qpos, qvel)
+        B = nm.B(dtype)
+        u_ff, lam = idyn.feedforward(D, H, B, kin.Jc, qdd)
+
+        # ---- 6. PD on the stance manifold
+        Jm = self.manifold_output_jacobian(kin)
+        tau_pd = -idyn.min_norm_solve(Jm, params.kp * y + params.kd * dy)
+        u = u_ff + tau_pd / jnp.asarray(nm.gear, dtype)
+
+        # ---- 7. saturation
+        ctrl = jnp.clip(u, -params.torque_limit, params.torque_limit)
+
+        new = CtrlState(stance_right=stance_right, t_impact=t_impact, v_last=v_last,
+                        v_sum=v_sum + v_tilde, n_samples=n_samples + 1.0, v_int=v_int,
+                        n_steps=state.n_steps + impact.astype(jnp.int32))
+        info = Info(tau=tau, stance_right=stance_right, impact=impact, y=y, dy=dy, ya=kin.y, yd=yd,
+                    u_ff=u_ff, u=u, lam=lam, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
+        return ctrl, new, info
+
+    def manifold_output_jacobian(self, kin):
+        """dy/dq_m (9, 10): outputs w.r.t. the motor joints with the stance sole flat (6 dof),
+        the rods closed and the springs held (the other 12 dofs eliminated)."""
+        C = jnp.concatenate([kin.Jc[:5], kin.J_roll, kin.Jc[5:]], axis=0)  # (12, nv)
+        Co, Cm = C[:, self.other], C[:, self.act]
+        dqo_dqm = -jnp.linalg.solve(Co, Cm)  # (12, 10)
+        return kin.Jy[:, self.act] + kin.Jy[:, self.other] @ dqo_dqm
+
+
+def foot_placement(yd, delta):
+    """Apply the foot-placement offset delta (2,) [m] to y^d (9,) (outputs 4, 5, 6; Sec. IV-B)."""
+    roll, pitch, L, lp, lr = yd[0], yd[1], yd[4], yd[5], yd[6]
+    px = -L * jnp.sin(lp + pitch)
+    py = L * jnp.sin(lr + roll)
+    pz = jnp.sqrt(jnp.maximum(L * L - px * px - py * py, 1e-6))
+    qx, qy = px + delta[0], py + delta[1]
+    L2 = jnp.sqrt(qx * qx + qy * qy + pz * pz)
+    lp2 = jnp.arcsin(-qx / L2) - pitch
+    lr2 = jnp.arcsin(qy / L2) - roll
+    return yd.at[4].set(L2).at[5].set(lp2).at[6].set(lr2)
+
+
+__all__ = ["WalkingController", "Params", "Obs", "CtrlState", "Info", "foot_placement",
+           "PAPER_KP", "PAPER_KD", "CONTROL_DT"]
