@@ -195,6 +195,21 @@ def test_inline_build_solves_grid_once_with_continuation(tmp_path):
     assert s2["solved_this_run"] == 0 and s2["attempts_this_run"] == 0 and len(_log(tmp_path)) == 12
 
 
+def test_resume_repairs_status_lost_after_gait_file(tmp_path):
+    """A kill between writing a gait file and its status: the resume keeps the gait, repairs the status."""
+    cfg = _cfg(tmp_path, vx=(0.0, 0.1, 0.1), vy=(0.0, 0.0, 0.1), workers=0)
+    B.build(cfg)
+    sp = B.status_path(cfg.resolved_build_dir, 0.1, 0.0)
+    st = json.loads(sp.read_text())
+    assert st["attempts"][-1]["warm_from"] == [0.0, 0.0]
+    sp.unlink()
+    s = B.build(cfg)
+    assert s["solved"] == 2 and s["attempts_this_run"] == 0 and len(_log(tmp_path)) == 2
+    st = json.loads(sp.read_text())
+    assert st["solved"] and st["attempts"] == [dict(st["attempts"][0], recovered=True)]
+    assert st["attempts"][0]["warm_from"] == [0.0, 0.0] and st["attempts"][0]["iterations"] == 20
+
+
 def test_failures_are_retried_and_recorded(tmp_path):
     fail = [[0.1, -0.1, "from 0.0,-0.1"], [0.2, 0.1, "always"], [0.0, 0.0, "cold"], [-0.1, 0.1, "raise"]]
     cfg = _cfg(tmp_path, workers=0, solver_options={"fail": fail})

@@ -258,6 +258,7 @@ def run_task(task: dict) -> str:
             attempt["success"] = bool(st.get("success", False))
             attempt["error"] = None
             if attempt["success"]:
+                rec.meta["build_warm_from"] = task["warm_from"]  # lets a resume repair the status file
                 rec.save(gpath)
         except Exception as e:  # the attempt failed; the build goes on (retry from another start)
             attempt["error"] = f"{type(e).__name__}: {e}"
@@ -465,7 +466,7 @@ def scan(frontier: Frontier, build_dir: Path) -> int:
         if gp.exists():
             if not any(a.get("success") for a in atts):  # killed between gait file and status: repair
                 rec = GaitRecord.load(gp)
-                atts.append({"attempt": len(atts) + 1, "warm_from": rec.meta.get("warm_from"), "success": True,
+                atts.append({"attempt": len(atts) + 1, "warm_from": rec.meta.get("build_warm_from"), "success": True,
                              "recovered": True, **{k: rec.stats.get(k) for k in
                                                    ("status", "iterations", "objective", "seconds")}})
                 st["attempts"], st["solved"] = atts, True
@@ -581,6 +582,16 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
         lockf.close()
 
 
+def _small_meta(meta: dict, limit: int = 2000) -> dict:
+    """The solver's record meta without its bulky entries (arrays of warm-start data)."""
+    out = {}
+    for k, v in meta.items():
+        txt = json.dumps(v, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+        if len(txt) <= limit and k != "build_warm_from":
+            out[k] = json.loads(txt)
+    return out
+
+
 def assemble(cfg: BuildConfig, fr: Frontier, bd: Path, model_hash: str) -> dict:
     """Write the library file from the solved gait files; returns its summary."""
     records, gaits = {}, []
@@ -598,7 +609,7 @@ def assemble(cfg: BuildConfig, fr: Frontier, bd: Path, model_hash: str) -> dict:
             raise GaitFileError(f"{gp}: gait was solved for model {mh[:12]}..., the model is {model_hash[:12]}...")
         if rec.meta.get("test_double") and DEFAULT_OUT.parent.resolve() in Path(cfg.out).resolve().parents:
             raise ValueError(f"{gp}: a test double's gait cannot go into {DEFAULT_OUT.parent}")
-        w = rec.meta.get("cost_weights")
+        w = rec.meta.get("cost_weights", rec.meta.get("cost"))
         if weights is None:
             weights = w
         elif w is not None and json.dumps(w, sort_keys=True, default=float) != json.dumps(
@@ -608,7 +619,7 @@ def assemble(cfg: BuildConfig, fr: Frontier, bd: Path, model_hash: str) -> dict:
     first = next(iter(records.values()), None)
     meta = {"model_hash": model_hash, "code_version": code_version(), "cost_weights": weights,
             "solver": cfg.solver, "solver_options": cfg.solver_options,
-            "solver_meta": first.meta if first is not None else None,
+            "solver_meta": _small_meta(first.meta) if first is not None else None,
             "build": {"config": cfg.to_dict(), "gaits": gaits,
                       "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}}
     path = save_library(cfg.out, cfg.vx_axis, cfg.vy_axis, records, meta)
