@@ -1,0 +1,194 @@
+"""Solve one HZD gait at (vx, vy): build the NLP, warm-start or guess, run IPOPT, extract a GaitRecord.
+
+    solve_gait(vx, vy, warm_start=None, options=None) -> GaitRecord
+
+The record's stats: success, status (IPOPT's return status), iterations, objective,
+seconds, max_constraint_violation, regression_error_ddq, dynamics_residual_mujoco.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import time
+
+import casadi as ca
+import numpy as np
+
+from ..gaitlib import bezier
+from ..gaitlib.record import GaitRecord
+from ..model import assets, spec
+from ..model.twin import Twin
+from ..model.tree import tree_from_mjmodel
+from .guess import initial_guess
+from .model import WalkingModel
+from .problem import LAM_SCALE, ProblemOptions, build_problem
+
+#: IPOPT settings (see benchmarks/gait_solve.py for the measurements behind them)
+IPOPT_DEFAULTS = {
+    "ipopt.linear_solver": "mumps",
+    "ipopt.tol": 1e-3,  # the authors: tol 1e-3 (CASSIE_FACTS.md); constraints held to 1e-6 below
+    "ipopt.constr_viol_tol": 1e-6,
+    "ipopt.acceptable_tol": 1e-2,
+    "ipopt.acceptable_iter": 10,
+    "ipopt.acceptable_constr_viol_tol": 1e-6,
+    "ipopt.max_iter": 1000,
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.print_level": 0,
+    "print_time": False,
+    "expand": True,  # SX evaluation: 0.3 s/iteration against 0.9 s for MX (measured, 17 nodes)
+    "ipopt.sb": "yes",
+}
+
+#: vx, vy beyond these are refused before any solve [m/s]
+SPEED_LIMIT = 5.0
+
+
+class GaitOptimizationError(RuntimeError):
+    pass
+
+
+@functools.lru_cache(maxsize=1)
+def _walking_model():
+    m = assets.load_model("flat")
+    return m, WalkingModel(Twin(tree_from_mjmodel(m)))
+
+
+@functools.lru_cache(maxsize=8)
+def _solver(symmetric: bool, opts: ProblemOptions, ipopt_key: tuple):
+    """The NLP and its IPOPT solver for one structure, built once per process (vx, vy are parameters)."""
+    m, wm = _walking_model()
+    jr = m.jnt_range[1:].copy()
+    prob = build_problem(wm, symmetric, opts, jr, m.actuator_ctrlrange[:, 1].copy())
+    solver = ca.nlpsol("hzd", "ipopt", prob.nlp, dict(ipopt_key))
+    return prob, solver
+
+
+def _x0_from_parts(prob, parts: dict) -> np.ndarray:
+    x0 = np.concatenate(prob.vars.x0)
+    for d in range(len(prob.domains)):
+        for name in ("q", "v", "a", "u", "lam", "alpha", "vplus", "Lam"):
+            prob.vars.set(x0, f"{name}{d}", parts[d][name])
+    return x0
+
+
+def _parts_from_record(rec: GaitRecord, domains, N: int, wm) -> dict:
+    """Warm start from a solved gait (resampled to N nodes if needed)."""
+    from .model import q_from_qpos
+
+    out = {}
+    for d, st in enumerate(domains):
+        i = 0 if st == "left" else 1
+        t_old = np.linspace(0, 1, rec.qpos.shape[1])
+        t_new = np.linspace(0, 1, N)
+
+        def rs(arr):
+            return np.stack([np.interp(t_new, t_old, arr[:, j]) for j in range(arr.shape[1])], 0)
+
+        qs = np.stack([q_from_qpos(rec.qpos[i, k]) for k in range(rec.qpos.shape[1])], 0)
+        extra = rec.meta.get("solver_extra", {})
+        out[d] = dict(q=rs(qs), v=rs(rec.qvel[i]), a=rs(rec.qacc[i]), u=rs(rec.ctrl[i]),
+                      lam=rs(np.asarray(extra.get("lam_nodes", np.zeros((2, len(t_old), 9))))[i]) if extra else np.zeros((9, N)),
+                      alpha=rec.alpha[i], vplus=np.asarray(extra.get("vplus", np.zeros((2, 22))))[i] if extra else np.zeros(22),
+                      Lam=np.asarray(extra.get("Lam", np.zeros((2, 9))))[i] if extra else np.zeros(9))
+    return out
+
+
+def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, options: dict | None = None) -> GaitRecord:
+    """Optimize one periodic compliant walking gait at average step velocity (vx, vy) [m/s]."""
+    for name, v in (("vx", vx), ("vy", vy)):
+        if not np.isfinite(v) or abs(v) > SPEED_LIMIT:
+            raise ValueError(f"{name} = {v} m/s is outside [-{SPEED_LIMIT}, {SPEED_LIMIT}] m/s")
+    options = dict(options or {})
+    popts = ProblemOptions(**{k: v for k, v in options.items() if k in ProblemOptions.__dataclass_fields__})
+    ipopt = dict(IPOPT_DEFAULTS)
+    ipopt.update({k: v for k, v in options.items() if k.startswith("ipopt.") or k == "expand"})
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t0 = time.perf_counter()
+    prob, solver = _solver(float(vy) == 0.0, popts, tuple(sorted(ipopt.items())))
+    t_build = time.perf_counter() - t0
+    m, wm = _walking_model()
+    N = popts.nodes
+    if warm_start is not None:
+        parts = _parts_from_record(warm_start, prob.domains, N, wm)
+    else:
+        parts = initial_guess(wm, m, prob.domains, vx, vy, N, popts.step_time)
+    x0 = _x0_from_parts(prob, parts)
+    lbx, ubx = np.concatenate(prob.vars.lb), np.concatenate(prob.vars.ub)
+    x0 = np.clip(x0, lbx, ubx)
+    lbg, ubg = np.concatenate(prob.cons.lb), np.concatenate(prob.cons.ub)
+    t1 = time.perf_counter()
+    sol = solver(x0=x0, p=[vx, vy], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    t_solve = time.perf_counter() - t1
+    st = solver.stats()
+    x = np.asarray(sol["x"]).ravel()
+    g = np.asarray(sol["g"]).ravel()
+    viol = prob.cons.violations(g)
+    bound_viol = float(max(np.maximum(lbx - x, 0).max(), np.maximum(x - ubx, 0).max()))
+    stats = {
+        "success": bool(st["success"]),
+        "status": str(st["return_status"]),
+        "iterations": int(st["iter_count"]),
+        "objective": float(sol["f"]),
+        "seconds": t_solve,
+        "build_seconds": t_build,
+        "max_constraint_violation": float(max(max(viol.values()), bound_viol)),
+        "violation_by_group": viol,
+    }
+    return extract_record(prob, wm, m, x, stats, vx, vy)
+
+
+def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float) -> GaitRecord:
+    """Turn the NLP solution into a GaitRecord (both domains; the mirror fills the other for vy = 0)."""
+    from ..model import mirror
+
+    opts = prob.opts
+    N, T = opts.nodes, opts.step_time
+    tau = np.linspace(0, 1, N)
+    V = prob.vars
+    Rq, Rv, Ru = mirror.qpos_matrix(), mirror.qvel_matrix(), mirror.actuator_matrix()
+    per = {}
+    for d, st in enumerate(prob.domains):
+        Q = V.get(x, f"q{d}")
+        per[st] = dict(
+            qpos=np.stack([np.asarray(wm.fqpos(Q[:, k])).ravel() for k in range(N)], 0),
+            qvel=V.get(x, f"v{d}").T, qacc=V.get(x, f"a{d}").T, ctrl=V.get(x, f"u{d}").T,
+            lam=(LAM_SCALE * V.get(x, f"lam{d}")).T, alpha=V.get(x, f"alpha{d}"),
+            vplus=V.get(x, f"vplus{d}"), Lam=V.get(x, f"Lam{d}"),
+        )
+    if "right" not in per:
+        L = per["left"]
+        lam_m = L["lam"].copy()
+        # stance sole wrench (x, y, z, pitch, yaw) mirrors as (x, -y, z, pitch, -yaw); rods swap
+        lam_m[:, 1] *= -1
+        lam_m[:, 4] *= -1
+        lam_m[:, [5, 6]] = L["lam"][:, [6, 5]]
+        per["right"] = dict(qpos=L["qpos"] @ Rq.T, qvel=L["qvel"] @ Rv.T, qacc=L["qacc"] @ Rv.T,
+                            ctrl=L["ctrl"] @ Ru.T, lam=lam_m,
+                            alpha=L["alpha"] * mirror.OUTPUT_SIGN[:, None], vplus=Rv @ L["vplus"], Lam=L["Lam"])
+    order = ("left", "right")
+    stack = lambda k: np.stack([per[s][k] for s in order], 0)  # noqa: E731
+    qpos, qvel, qacc, ctrl, lam = (stack(k) for k in ("qpos", "qvel", "qacc", "ctrl", "lam"))
+    fit = lambda Y: bezier.fit(tau, np.moveaxis(Y, 1, 2))  # noqa: E731  (2, N, k) -> (2, k, 7)
+    ddq, err_ddq = fit(qacc)
+    p_xy, _ = fit(qpos[:, :, :2])
+    v_xy, _ = fit(qvel[:, :, :2])
+    u, _ = fit(ctrl)
+    # wrench [achilles L, achilles R, sole fx, fy, fz, my, mz]
+    wrench = np.concatenate([lam[:, :, 5:7], lam[:, :, 0:3], lam[:, :, 3:5]], axis=2)
+    lam_c, _ = fit(wrench)
+    stats = dict(stats)
+    stats["regression_error_ddq"] = float(err_ddq)
+    rec = GaitRecord(
+        vx=float(vx), vy=float(vy), alpha=stack("alpha"), ddq=ddq, p_xy=p_xy, v_xy=v_xy, u=u, lam=lam_c,
+        x0=np.concatenate([qpos[:, 0], qvel[:, 0]], axis=1), t=np.tile(tau * T, (2, 1)), qpos=qpos, qvel=qvel,
+        qacc=qacc, ctrl=ctrl, wrench=wrench, stats=stats,
+        meta={"model_hash": assets.file_hash(), "nodes": N, "step_time": T, "cost": {"c_u": opts.c_u, "c_phi": list(opts.c_phi)},
+              "symmetric": len(prob.domains) == 1, "mu": opts.mu,
+              "solver_extra": {"lam_nodes": lam.tolist(), "vplus": stack("vplus").tolist(), "Lam": stack("Lam").tolist()}},
+    )
+    from .check import dynamics_residual_mujoco
+
+    rec.stats["dynamics_residual_mujoco"] = dynamics_residual_mujoco(m, rec)
+    return rec
