@@ -35,12 +35,14 @@ def constraint_jacobian(m, d, stance: str) -> np.ndarray:
 
 
 def dynamics_residual_mujoco(m, rec: GaitRecord) -> float:
-    """max over nodes and motors of |u_mujoco - u_gait| / motor torque limit.
+    """Worst torque error of the gait against MuJoCo's inverse dynamics, as a fraction of the limit.
 
     At each node MuJoCo C computes with mj_inverse (constraint solver disabled) the
     generalized force needed for the gait's (qpos, qvel, qacc); subtracting the
     gait's constraint forces J^T lam (J from MuJoCo's Jacobians) leaves the actuator
-    force, solved for the 10 motor torques by least squares.
+    force B u. Returned: max over nodes of max(|u_mujoco - u_gait| / motor limit on the
+    actuated rows, |residual| / (gear x motor limit of the hip pitch) on the 12
+    unactuated rows), so an error in the passive rows (springs, tarsus, base) counts too.
     """
     lam_nodes = np.asarray(rec.meta["solver_extra"]["lam_nodes"])  # (2, N, 9)
     d = mujoco.MjData(m)
@@ -58,7 +60,10 @@ def dynamics_residual_mujoco(m, rec: GaitRecord) -> float:
                 J = constraint_jacobian(m, d, stance)
                 tau_act = d.qfrc_inverse - J.T @ lam_nodes[i, k]
                 u = np.linalg.lstsq(B, tau_act, rcond=None)[0]
-                worst = max(worst, float(np.abs((u - rec.ctrl[i, k]) / lim).max()))
+                unact = tau_act - B @ rec.ctrl[i, k]
+                unact[list(spec.ACTUATED_QVEL)] = 0.0
+                worst = max(worst, float(np.abs((u - rec.ctrl[i, k]) / lim).max()),
+                            float(np.abs(unact).max() / (m.actuator_gear[2, 0] * lim[2])))
     finally:
         m.opt.disableflags = saved
     return worst

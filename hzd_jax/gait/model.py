@@ -32,7 +32,7 @@ import numpy as np
 from ..model import spec
 from ..model.twin import Twin, _yaw_pitch
 from ..model.tree import CasadiOps as O
-from ..model.tree import bias_force, rnea
+from ..model.tree import passive_force, rnea
 
 
 def euler_to_quat(r, p, y):
@@ -97,8 +97,9 @@ class WalkingModel:
         _, J, _ = self._constraint_parts(stance)
         tree = self.tree
         qp = self.qpos_expr
+        # D a + H with H = Coriolis + gravity - passive (springs, damping)
         lhs = rnea(tree, O, qp, self.v, self.a, gravity=True) + ca.DM(tree.armature) * self.a \
-            - (bias_force(tree, O, qp, self.v) - rnea(tree, O, qp, self.v, [0.0] * 22, gravity=True))
+            - passive_force(tree, O, qp, self.v)
         res = lhs - ca.DM(tree.B()) @ self.u - J.T @ self.lam
         return ca.Function(f"dyn_{stance}", [self.q, self.v, self.a, self.u, self.lam], [res])
 

@@ -180,6 +180,16 @@ def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float
     lam_c, _ = fit(wrench)
     stats = dict(stats)
     stats["regression_error_ddq"] = float(err_ddq)
+    # the paper's cost (eq. 15) alone, both domains, trapezoid; the regulariser excluded
+    from .model import quat_to_euler_np
+
+    w = np.full(N, T / (N - 1))
+    w[0] = w[-1] = w[0] / 2
+    gear = m.actuator_gear[:, 0]
+    phi = np.array([[quat_to_euler_np(qpos[i, k, 3:7]) for k in range(N)] for i in range(2)])
+    stats["cost_eq15"] = float(sum(
+        (w * (opts.c_u * ((ctrl[i] * gear) ** 2).sum(1) + (np.asarray(opts.c_phi) * phi[i] ** 2).sum(1))).sum()
+        for i in range(2)))
     rec = GaitRecord(
         vx=float(vx), vy=float(vy), alpha=stack("alpha"), ddq=ddq, p_xy=p_xy, v_xy=v_xy, u=u, lam=lam_c,
         x0=np.concatenate([qpos[:, 0], qvel[:, 0]], axis=1), t=np.tile(tau * T, (2, 1)), qpos=qpos, qvel=qvel,
