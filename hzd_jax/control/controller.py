@@ -236,7 +236,8 @@ class WalkingController:
         k_now = select(state.stance_right, kr, kl)
         tau_now = (t - state.t_impact) / T
         height = k_now.sole_sw[2] - k_now.sole_st[2]
-        impact = ((tau_now >= params.impact_tau_min) & (height <= params.impact_height)) | (tau_now >= params.tau_max)
+        half = 0.5 * self.control_dt / T  # half a control period: robust to float32 rounding of the time
+        impact = ((tau_now >= params.impact_tau_min) & (height <= params.impact_height)) | (tau_now + half >= params.tau_max)
         v_avg = state.v_sum / jnp.maximum(state.n_samples, 1.0)
         stance_right = jnp.where(impact, ~state.stance_right, state.stance_right)
         t_impact = jnp.where(impact, t, state.t_impact)

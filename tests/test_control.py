@@ -1,0 +1,181 @@
+"""The walking controller's step: desired outputs and their derivatives, the foot-placement map,
+the step machine with synthetic impacts, batching over robots and compile-once.
+
+The coefficient arrays below are arbitrary test inputs (random Bézier coefficients
+around the standing outputs) used to check the controller's math; they are not
+gaits and nothing here claims walking.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hzd_jax.control.controller import Obs, Params, WalkingController, foot_placement
+from hzd_jax.control.nominal import NominalModel
+from hzd_jax.gaitlib.library import GaitLibrary
+from hzd_jax.gaitlib.record import COEF_SHAPES
+
+from .conftest import random_states
+
+
+@pytest.fixture(scope="module")
+def nominal(mj_model):
+    return NominalModel.from_mjmodel(mj_model)
+
+
+@pytest.fixture(scope="module")
+def stand_y(nominal, mj_model):
+    with jax.enable_x64(True):
+        return np.asarray(jax.jit(nominal.kinematics)(jnp.asarray(mj_model.key("stand").qpos), False).y)
+
+
+def _test_library(stand_y, seed=0, dtype=jnp.float32):
+    """A 2 x 2 grid of random coefficient arrays (test input only): N(0, 0.01^2) plus the standing outputs."""
+    rng = np.random.default_rng(seed)
+    coefs = {k: rng.normal(0, 0.01, (2, 2) + s) for k, s in COEF_SHAPES.items()}
+    coefs["alpha"] = coefs["alpha"] + stand_y[None, None, None, :, None]
+    return GaitLibrary({k: jnp.asarray(v, dtype) for k, v in coefs.items()}, (0.0, 0.5), (-0.2, 0.2), 0.4)
+
+
+@pytest.fixture(scope="module")
+def setup(nominal, stand_y):
+    ctl = WalkingController(nominal, 0.4)
+    lib = _test_library(stand_y)
+    step = jax.jit(ctl.step)
+    return ctl, lib, step
+
+
+def _obs(q, v, t, dtype=jnp.float32):
+    return Obs(jnp.asarray(q, dtype), jnp.asarray(v, dtype), jnp.asarray(t, dtype))
+
+
+def test_foot_placement_map(stand_y):
+    """Delta = 0 leaves y^d unchanged; otherwise the nominal foot offset moves by exactly Delta."""
+    yd = jnp.asarray(stand_y) + jnp.asarray(np.random.default_rng(1).normal(0, 0.05, 9))
+    with jax.enable_x64(True):
+        yd = yd.astype(jnp.float64)
+        np.testing.assert_allclose(np.asarray(foot_placement(yd, jnp.zeros(2))), np.asarray(yd), atol=1e-12)
+        delta = jnp.asarray([0.07, -0.04])
+        y2 = foot_placement(yd, delta)
+
+        def foot(y):
+            L, lp, lr, roll, pitch = y[4], y[5], y[6], y[0], y[1]
+            px, py = -L * jnp.sin(lp + pitch), L * jnp.sin(lr + roll)
+            return jnp.stack([px, py, jnp.sqrt(L * L - px * px - py * py)])
+
+        np.testing.assert_allclose(np.asarray(foot(y2) - foot(yd)), [0.07, -0.04, 0.0], atol=1e-12)
+        np.testing.assert_allclose(np.asarray(y2)[[0, 1, 2, 3, 7, 8]], np.asarray(yd)[[0, 1, 2, 3, 7, 8]])
+
+
+def test_desired_output_derivative_by_finite_differences(nominal, stand_y):
+    """dy^d/dtau (Bezier + blended foot placement) vs central differences, float64."""
+    ctl = WalkingController(nominal, 0.4)
+    with jax.enable_x64(True):
+        lib = _test_library(stand_y, seed=2, dtype=jnp.float64)
+        gait, _ = lib.interpolate(jnp.asarray(0.2), jnp.asarray(0.05))
+        delta = jnp.asarray([0.05, 0.03])
+        f = jax.jit(lambda tau, sr: ctl.desired_outputs(gait, sr, tau, delta))
+        for sr in (False, True):
+            for tau in (0.1, 0.45, 0.9):
+                yd, dyd = f(jnp.asarray(tau), sr)
+                h = 1e-6
+                fd = (f(jnp.asarray(tau + h), sr)[0] - f(jnp.asarray(tau - h), sr)[0]) / (2 * h)
+                np.testing.assert_allclose(np.asarray(dyd), np.asarray(fd), atol=1e-7)
+        # at tau = 0 the offset is not yet applied: y^d is the library's Bezier value
+        a0 = np.asarray(gait.alpha)[1, :, 0]
+        np.testing.assert_allclose(np.asarray(f(jnp.asarray(0.0), True)[0]), a0, atol=1e-12)
+
+
+def test_output_error_and_rate(mj_model, nominal, setup):
+    """Info.y = y^a(q) - y^d and Info.dy = Jy qd - dy^d/dt, with Jy checked by a finite difference of y^a."""
+    ctl, lib, step = setup
+    params = Params.default(nominal)
+    q, v = random_states(mj_model, 1, seed=8, spread=0.1)[0]
+    v = 0.3 * v
+    cs = ctl.init(params, _obs(q, v, 0.0))
+    _, _, info = step(params, cs, _obs(q, v, 0.12), lib)
+    import mujoco
+
+    h = 1e-3
+    qp, qm = q.copy(), q.copy()
+    mujoco.mj_integratePos(mj_model, qp, v, h)
+    mujoco.mj_integratePos(mj_model, qm, v, -h)
+    kin = jax.jit(nominal.kinematics)
+    dya_fd = (np.asarray(kin(jnp.asarray(qp, jnp.float32), False).y) - np.asarray(kin(jnp.asarray(qm, jnp.float32), False).y)) / (2 * h)
+    _, dyd = ctl.desired_outputs(lib.interpolate(0.0, 0.0)[0], False, jnp.asarray(0.12 / 0.4), info.delta)
+    np.testing.assert_allclose(np.asarray(info.dy), dya_fd - np.asarray(dyd) / 0.4, atol=2e-2 * (1 + np.abs(dya_fd).max()))
+    np.testing.assert_allclose(np.asarray(info.y), np.asarray(info.ya) - np.asarray(info.yd), atol=1e-6)
+
+
+def test_step_machine_synthetic_impacts(mj_model, nominal, setup):
+    """At the standing pose both soles are on the ground: no impact before mid-step, an impact
+    after it; with touch-down detection disabled the time fallback ends the step at tau_max."""
+    ctl, lib, step = setup
+    q = mj_model.key("stand").qpos
+    v = np.zeros(mj_model.nv)
+    params = Params.default(nominal)
+    cs = ctl.init(params, _obs(q, v, 0.0))
+    # tau = 0.25 < impact_tau_min: no impact, the step's velocity samples accumulate
+    _, cs1, info1 = step(params, cs, _obs(q, v, 0.1), lib)
+    assert not bool(info1.impact) and not bool(cs1.stance_right)
+    _, cs2, info2 = step(params, cs1, _obs(q, v, 0.101), lib)
+    # tau = 0.6: the swing sole is at the stance sole's height -> impact, legs swap
+    _, cs3, info3 = step(params, cs2, _obs(q, v, 0.24), lib)
+    assert bool(info3.impact) and bool(cs3.stance_right) and int(cs3.n_steps) == 1
+    assert float(cs3.t_impact) == pytest.approx(0.24)
+    # v_bar_{k-1} is the mean of the current-step velocity over the finished step
+    np.testing.assert_allclose(np.asarray(cs3.v_last), (np.asarray(info1.v_tilde) + np.asarray(info2.v_tilde)) / 2, atol=1e-6)
+    assert float(info3.tau) == 0.0
+    # touch-down detection off (impact height -1 m): only the time fallback at tau >= 1
+    p_off = params.replace(impact_height=jnp.asarray(-1.0, jnp.float32))
+    _, cs4, info4 = step(p_off, cs3, _obs(q, v, 0.24 + 0.39), lib)
+    assert not bool(info4.impact)
+    _, cs5, info5 = step(p_off, cs4, _obs(q, v, 0.24 + 0.4), lib)
+    assert bool(info5.impact) and not bool(cs5.stance_right) and int(cs5.n_steps) == 2
+
+
+def test_torque_saturation(mj_model, nominal, setup):
+    ctl, lib, step = setup
+    q, v = random_states(mj_model, 1, seed=9, spread=0.3)[0]
+    params = Params.default(nominal).replace(torque_limit=jnp.full(10, 0.05, jnp.float32))
+    cs = ctl.init(params, _obs(q, v, 0.0))
+    u, _, info = step(params, cs, _obs(q, v, 0.05), lib)
+    np.testing.assert_allclose(np.asarray(u), np.clip(np.asarray(info.u), -0.05, 0.05), atol=0)
+    assert np.abs(np.asarray(info.u)).max() > 0.05
+
+
+def _batch(nominal, mj_model, n=8, seed=4):
+    """n robots: gains U(0.5, 1.5) x paper, commands U(-0.5, 0.5) m/s, random states."""
+    rng = np.random.default_rng(seed)
+    base = Params.default(nominal)
+    ps = [base.replace(kp=base.kp * jnp.asarray(rng.uniform(0.5, 1.5, 9), jnp.float32),
+                       kd=base.kd * jnp.asarray(rng.uniform(0.5, 1.5, 9), jnp.float32),
+                       command=jnp.asarray(rng.uniform(-0.5, 0.5, 2), jnp.float32)) for _ in range(n)]
+    st = random_states(mj_model, n, seed=seed, spread=0.15)
+    obs = [_obs(q, 0.5 * v, 0.05 + 0.01 * i) for i, (q, v) in enumerate(st)]
+    return ps, obs
+
+
+def test_batch_matches_unbatched_and_compiles_once(mj_model, nominal, setup):
+    ctl, lib, step = setup
+    ps, obs = _batch(nominal, mj_model)
+    css = [ctl.init(p, _obs(o.qpos, o.qvel, 0.0), stance_right=bool(i % 2)) for i, (p, o) in enumerate(zip(ps, obs))]
+    stack = lambda xs: jax.tree_util.tree_map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
+    vstep = jax.jit(jax.vmap(ctl.step, in_axes=(0, 0, 0, None)))
+    ub, csb, ib = vstep(stack(ps), stack(css), stack(obs), lib)
+    for i in range(len(ps)):
+        u, cs, info = step(ps[i], css[i], obs[i], lib)
+        scale = 1 + np.abs(np.asarray(u)).max()
+        np.testing.assert_allclose(np.asarray(ub[i]), np.asarray(u), atol=2e-4 * scale)
+        np.testing.assert_allclose(np.asarray(ib.u_ff[i]), np.asarray(info.u_ff), atol=2e-4 * scale)
+        assert bool(csb.stance_right[i]) == bool(cs.stance_right)
+    # different values, same shapes: no recompilation of either function
+    ps2, obs2 = _batch(nominal, mj_model, seed=5)
+    vstep(stack(ps2), stack(css), stack(obs2), lib)
+    for i in range(3):
+        step(ps2[i], css[i], obs2[i], lib)
+    assert vstep._cache_size() == 1
+    assert step._cache_size() == 1
