@@ -161,7 +161,7 @@ class UniformDist(_Strict):
 
 
 class NormalDist(_Strict):
-    """N(mean, std^2), clipped to the parameter's allowed range."""
+    """N(mean, std^2) truncated to the parameter's allowed range (redrawn until inside)."""
 
     dist: Literal["normal"]
     mean: float
@@ -304,21 +304,22 @@ def _semantic_checks(cfg: SweepConfig, where: str) -> None:
             PARAMS[name].check(v, f"{where}: key 'grid.{name}[{i}]'")
     if cfg.random:
         for name, d in cfg.random.axes.items():
-            spec, key = PARAMS[name], f"{where}: key 'random.axes.{name}'"
+            spec, key = PARAMS[name], f"random.axes.{name}"
+            at = lambda sub: f"{where}: key '{key}{sub}'"  # noqa: E731
             if spec.choices and d.dist != "choice":
-                raise ConfigError(f"{key}: categorical parameter; expected dist 'choice', got {d.dist!r}")
+                raise ConfigError(f"{at('')}: categorical parameter; expected dist 'choice', got {d.dist!r}")
             if spec.integer and d.dist not in ("choice", "randint"):
-                raise ConfigError(f"{key}: integer parameter; expected dist 'randint' or 'choice', got {d.dist!r}")
+                raise ConfigError(f"{at('')}: integer parameter; expected dist 'randint' or 'choice', got {d.dist!r}")
             if d.dist in ("uniform", "randint"):
-                spec.check(d.low, f"{key}.low")
-                spec.check(d.high, f"{key}.high")
+                spec.check(d.low, at(".low"))
+                spec.check(d.high, at(".high"))
                 if d.high < d.low:
-                    raise ConfigError(f"{key}.high: expected >= low ({d.low}), got {d.high}")
+                    raise ConfigError(f"{at('.high')}: expected >= low ({d.low}), got {d.high}")
             elif d.dist == "normal":
-                spec.check(d.mean, f"{key}.mean")
+                spec.check(d.mean, at(".mean"))
             else:
                 for i, v in enumerate(d.values):
-                    spec.check(v, f"{key}.values[{i}]")
+                    spec.check(v, at(f".values[{i}]"))
     if cfg.joystick is not None and ("command.vx" in seen or "command.vy" in seen):
         raise ConfigError(f"{where}: key 'joystick': random joystick schedules replace command.vx/vy; "
                           f"remove '{seen.get('command.vx') or seen.get('command.vy')}'")

@@ -41,8 +41,11 @@ def scene_for(run_dir: Path, rollout: int):
     group = plant.GROUPS[p["terrain.kind"]]
     m = plant.scene_model(group)
     fields = plant.randomize(m, group, [p])
+    import mujoco
+
     for f, v in fields.items():
         getattr(m, f)[...] = v[0]
+    mujoco.mj_setConst(m, mujoco.MjData(m))  # MuJoCo C poses static geoms (floor, step) here
     return m, p, cfg
 
 

@@ -233,7 +233,7 @@ def make_rollout(m, setup: Setup, controller: Controller):
             t1 = t + CONTROL_DT
             finite = jnp.isfinite(dx.qpos).all() & jnp.isfinite(dx.qvel).all()
             finite = finite & (jnp.abs(dx.qvel).max() < setup.max_speed)
-            low_pt = dx.site_xpos[ids.toe_heel_sites, 2].min() - 0.01  # sphere radius
+            low_pt = dx.site_xpos[ids.toe_heel_sites, 2].min()  # toe/heel sites: lowest points of the contact spheres
             height = dx.qpos[2] - low_pt
             cos_tilt = jnp.clip(dx.xmat[pelvis, 2, 2], -1.0, 1.0)
             tilt = jnp.arccos(cos_tilt)

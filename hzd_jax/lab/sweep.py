@@ -43,8 +43,14 @@ def _draw(dist, n: int, rng: np.random.Generator, spec) -> list:
     if dist.dist == "uniform":
         v = rng.uniform(dist.low, dist.high, n)  # U(low, high)
     elif dist.dist == "normal":
-        v = rng.normal(dist.mean, dist.std, n)  # N(mean, std^2), clipped to the allowed range
-        v = np.clip(v, spec.low, spec.high)
+        v = rng.normal(dist.mean, dist.std, n)  # N(mean, std^2) truncated to the allowed range
+        for _ in range(1000):
+            bad = (v <= spec.low if spec.low_open else v < spec.low) | (v > spec.high)
+            if not bad.any():
+                break
+            v[bad] = rng.normal(dist.mean, dist.std, int(bad.sum()))
+        else:
+            raise ValueError(f"normal({dist.mean}, {dist.std}) draws fall outside {spec.expected()} too often")
     elif dist.dist == "randint":
         v = rng.integers(dist.low, dist.high + 1, n)  # uniform on {low..high}
     else:

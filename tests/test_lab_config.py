@@ -1,0 +1,118 @@
+"""Sweep configs: typed loading, one clear error per bad file (file, key, expected), sampling and chunk plans."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hzd_jax.lab import config, sweep
+from hzd_jax.lab.config import ConfigError, load_config
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "configs" / "smoke_stand.yaml"
+#: The sweep configs shipped in configs/ (other files there belong to other tools).
+SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml")
+
+
+def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_shipped_configs_load():
+    for name in SWEEP_CONFIGS:
+        cfg = load_config(REPO / "configs" / name)
+        assert cfg.n_rollouts() >= 1
+    cfg = load_config(SMOKE)
+    assert cfg.n_rollouts() == 64
+    r = config.resolved(cfg)
+    assert r["failure"]["min_height"] == 0.55 and r["controller"]["kind"] == "stand"
+
+
+@pytest.mark.parametrize("text, key, expected", [
+    ("duration: 1.0\nbogus: 3\n", "'bogus'", "unknown key; expected one of"),
+    ("failure: {min_heigth: 0.5}\n", "'failure.min_heigth'", "['joint_limit_margin', 'max_speed', 'max_tilt_deg', 'min_height']"),
+    ("duration: abc\n", "'duration'", "valid number"),
+    ("duration: -1\n", "'duration'", "greater than 0"),
+    ("grid: {plant.mass_scale: [1.0, -1.0]}\n", "'grid.plant.mass_scale[1]'", "a number in (0, 10]"),
+    ("grid: {plant.mass: [1.0]}\n", "'grid.plant.mass'", "unknown parameter"),
+    ("fixed: {sensing.delay: 2.5}\n", "'fixed.sensing.delay'", "an integer in [0, 20]"),
+    ("fixed: {terrain.kind: lava}\n", "'fixed.terrain.kind'", "one of ['flat', 'slope', 'step', 'rough']"),
+    ("random: {n: 4, axes: {push.force: {dist: uniform, low: 0, high: -5}}}\n", "'random.axes.push.force.high'", "a number in [0, 2000]"),
+    ("random: {n: 4, axes: {push.force: {dist: gamma, low: 0}}}\n", "'random.axes.push.force'", "tag"),
+    ("grid: {command.vx: [0.0, 0.5]}\n", "'grid.command.vx'", "the 'stand' controller holds still"),
+    ("fixed: {push.force: 10}\ngrid: {push.force: [1, 2]}\n", "'grid.push.force'", "also set in 'fixed.push.force'"),
+    ("record_hz: 300\n", "'record_hz'", "divides 1000"),
+    ("controller: {kind: walking}\n", "'controller'", "kind"),
+])
+def test_bad_config_names_file_key_expected(tmp_path, text, key, expected):
+    p = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as e:
+        load_config(p)
+    msg = str(e.value)
+    assert str(p) in msg and key in msg and expected in msg, msg
+    assert "\n" not in msg
+
+
+def test_formats_agree(tmp_path):
+    y = _write(tmp_path, "seed: 3\nduration: 0.5\ngrid: {push.force: [0, 10]}\n", "a.yaml")
+    t = _write(tmp_path, "seed = 3\nduration = 0.5\n[grid]\n\"push.force\" = [0, 10]\n", "a.toml")
+    j = _write(tmp_path, json.dumps({"seed": 3, "duration": 0.5, "grid": {"push.force": [0, 10]}}), "a.json")
+    cs = [load_config(p) for p in (y, t, j)]
+    assert cs[0] == cs[1] == cs[2]
+    with pytest.raises(ConfigError, match="unknown config format"):
+        load_config(_write(tmp_path, "x", "a.ini"))
+
+
+def test_cli_bad_config_one_line(tmp_path, capsys):
+    from hzd_jax.cli import main
+
+    p = _write(tmp_path, "duration: 1.0\nchunk_size: 0\n")
+    assert main(["sweep", str(p), "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(p) in err[0] and "'chunk_size'" in err[0]
+    assert not (tmp_path / "run").exists()
+
+
+def test_samples_grid_times_random_seeded(tmp_path):
+    text = ("seed: 7\nfixed: {push.duration: 0.2}\ngrid: {push.force: [0, 50, 100], push.direction: [0, 90]}\n"
+            "random: {n: 5, axes: {plant.mass_scale: {dist: uniform, low: 0.9, high: 1.1},"
+            " sensing.delay: {dist: randint, low: 0, high: 3}, terrain.kind: {dist: choice, values: [flat, step]},"
+            " plant.friction: {dist: normal, mean: 1.0, std: 2.0}}}\n")
+    cfg = load_config(_write(tmp_path, text))
+    s = sweep.samples(cfg)
+    assert len(s) == cfg.n_rollouts() == 30
+    # grid point major, random draw minor; the same 5 draws at every grid point
+    assert [p["push.force"] for p in s[::5]] == [0, 0, 50, 50, 100, 100]
+    assert [p["push.direction"] for p in s[::5]] == [0, 90] * 3
+    draws = [[p["plant.mass_scale"] for p in s[i:i + 5]] for i in range(0, 30, 5)]
+    assert all(d == draws[0] for d in draws)
+    m = np.array(draws[0])
+    assert ((m >= 0.9) & (m <= 1.1)).all() and len(set(m)) == 5
+    assert {p["sensing.delay"] for p in s} <= {0, 1, 2, 3}
+    fr = np.array([p["plant.friction"] for p in s])
+    assert ((fr > 0) & (fr <= 5)).all() and len(set(fr[:5])) == 5  # truncated to the allowed range (0, 5]
+    assert all(p["push.duration"] == 0.2 for p in s)
+    assert sweep.samples(cfg) == s  # reproducible
+    other = load_config(_write(tmp_path, text.replace("seed: 7", "seed: 8"), "d.yaml"))
+    assert [p["plant.mass_scale"] for p in sweep.samples(other)] != [p["plant.mass_scale"] for p in s]
+    # chunks: grouped by scene structure, every rollout exactly once, at most chunk_size each
+    chunks = sweep.plan(cfg, s)
+    ids = sorted(r for c in chunks for r in c.rollouts)
+    assert ids == list(range(30))
+    assert all(len(c.rollouts) <= cfg.chunk_size for c in chunks)
+    for c in chunks:
+        assert {("step" if s[r]["terrain.kind"] == "step" else "plane") for r in c.rollouts} == {c.group}
+
+
+def test_joystick_schedules(tmp_path):
+    cfg = config.from_dict({"controller": {"kind": "stand"}, "duration": 5.0, "random": {"n": 3},
+                            "joystick": {"hold": 2.0, "vx": [0.0, 0.0], "vy": [0.0, 0.0]}})
+    js = sweep.joystick(cfg, [0, 1, 2], sweep.samples(cfg))
+    assert js.shape == (3, 3, 2) and not js.any()
+    with pytest.raises(ConfigError, match="'joystick'.*holds still"):
+        config.from_dict({"joystick": {"vx": [0.0, 1.0]}}, "x.yaml")
