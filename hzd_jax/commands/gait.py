@@ -42,6 +42,16 @@ def _cmd_optimize(args) -> int:
     return 1
 
 
+def _cmd_plot(args) -> int:
+    from ..cli import emit
+    from ..gait.plots import plot_gait
+    from ..gaitlib.record import GaitRecord
+
+    files = plot_gait(GaitRecord.load(args.gait), args.out)
+    emit({"files": [str(f) for f in files]}, args.json, "\n".join(f"wrote {f}" for f in files))
+    return 0
+
+
 def register(sub) -> None:
     g = sub.add_parser("gait", help="HZD gait optimization (CasADi + IPOPT)").add_subparsers(dest="gait_command", required=True)
     a = g.add_parser("optimize", help="optimize one periodic walking gait at (vx, vy)")
@@ -53,3 +63,8 @@ def register(sub) -> None:
     a.add_argument("--max-seconds", type=float, default=900.0, help="IPOPT wall-time limit [s]")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_optimize)
+    a = g.add_parser("plot", help="plot a gait's outputs and torques over the step")
+    a.add_argument("gait", help="gait file (.npz)")
+    a.add_argument("--out", required=True, help="output folder for the PNGs")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_plot)

@@ -41,6 +41,15 @@ IPOPT_DEFAULTS = {
     "ipopt.sb": "yes",
 }
 
+#: extra IPOPT settings when warm-starting from a neighbour's primal-dual solution
+WARM_IPOPT = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-5,
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+}
+
 #: vx, vy beyond these are refused before any solve [m/s]
 SPEED_LIMIT = 5.0
 
@@ -105,8 +114,15 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
     ipopt = dict(IPOPT_DEFAULTS)
     ipopt.update({k: v for k, v in options.items() if k.startswith("ipopt.") or k == "expand"})
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    symmetric = float(vy) == 0.0
+    duals = None
+    if warm_start is not None:
+        ex = warm_start.meta.get("solver_extra", {})
+        if ex.get("symmetric") == symmetric and "lam_x" in ex and ex.get("nodes") == popts.nodes:
+            duals = (np.asarray(ex["x"]), np.asarray(ex["lam_x"]), np.asarray(ex["lam_g"]))
+            ipopt.update(WARM_IPOPT)
     t0 = time.perf_counter()
-    prob, solver = _solver(float(vy) == 0.0, popts, tuple(sorted(ipopt.items())))
+    prob, solver = _solver(symmetric, popts, tuple(sorted(ipopt.items())))
     t_build = time.perf_counter() - t0
     m, wm = _walking_model()
     N = popts.nodes
@@ -118,8 +134,12 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
     lbx, ubx = np.concatenate(prob.vars.lb), np.concatenate(prob.vars.ub)
     x0 = np.clip(x0, lbx, ubx)
     lbg, ubg = np.concatenate(prob.cons.lb), np.concatenate(prob.cons.ub)
+    kw = {}
+    if duals is not None:  # same structure: start from the neighbour's primal and dual solution
+        x0 = np.clip(duals[0], lbx, ubx)
+        kw = {"lam_x0": duals[1], "lam_g0": duals[2]}
     t1 = time.perf_counter()
-    sol = solver(x0=x0, p=[vx, vy], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    sol = solver(x0=x0, p=[vx, vy], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kw)
     t_solve = time.perf_counter() - t1
     st = solver.stats()
     x = np.asarray(sol["x"]).ravel()
@@ -136,7 +156,11 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
         "max_constraint_violation": float(max(max(viol.values()), bound_viol)),
         "violation_by_group": viol,
     }
-    return extract_record(prob, wm, m, x, stats, vx, vy)
+    rec = extract_record(prob, wm, m, x, stats, vx, vy)
+    rec.meta["solver_extra"].update(symmetric=symmetric, nodes=popts.nodes, x=x.tolist(),
+                                    lam_x=np.asarray(sol["lam_x"]).ravel().tolist(),
+                                    lam_g=np.asarray(sol["lam_g"]).ravel().tolist())
+    return rec
 
 
 def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float) -> GaitRecord:
