@@ -49,6 +49,11 @@ def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None, op
     how = {(round(a, 6), round(b, 6)): h for a, b, h in o.get("fail", [])}.get((round(vx, 6), round(vy, 6)))
     if how == "raise":
         raise RuntimeError(f"scripted crash at ({vx}, {vy})")
+    if how is not None and how.startswith("die once "):  # the process dies (like a crash in C), once
+        marker = Path(how[len("die once "):])
+        if not marker.exists():
+            marker.write_text("died")
+            os._exit(3)
     fail = how == "always" or (how == "cold" and warm is None) or (
         how is not None and how.startswith("from ") and warm is not None
         and np.allclose([float(x) for x in how[5:].split(",")], warm))
@@ -249,6 +254,17 @@ def test_process_pool_build_two_workers(tmp_path):
     assert len(log) == 12 and len({(e["vx"], e["vy"]) for e in log}) == 12
     assert len({e["pid"] for e in log}) == 2 and os.getpid() not in {e["pid"] for e in log}
     _check_continuation(cfg, log)
+
+
+def test_worker_crash_is_a_failed_attempt_and_the_build_goes_on(tmp_path):
+    fail = [[0.1, 0.0, f"die once {tmp_path / 'died'}"]]
+    cfg = _cfg(tmp_path, workers=2, solver_options={"fail": fail, "sleep": 0.1})
+    s = B.build(cfg)
+    assert (tmp_path / "died").exists() and s["solved"] == 12
+    st = json.loads(B.status_path(cfg.resolved_build_dir, 0.1, 0.0).read_text())
+    assert "worker pool broke" in st["attempts"][0]["error"] and st["attempts"][-1]["success"]
+    ok = [(e["vx"], e["vy"]) for e in _log(tmp_path) if e["success"]]
+    assert len(ok) == 12 and len(set(ok)) == 12
 
 
 def test_double_cannot_write_shipped_library(tmp_path):

@@ -32,6 +32,7 @@ The final assembly writes one library file with `record.save_library`.
 from __future__ import annotations
 
 import concurrent.futures as cf
+from concurrent.futures.process import BrokenProcessPool
 import contextlib
 import dataclasses
 import datetime
@@ -542,7 +543,7 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
                         att = st["attempts"][-1] if st.get("attempts") else {"success": False}
                         if gait_path(bd, vx, vy).exists() and not att.get("success"):
                             att = next(a for a in st["attempts"] if a.get("success"))
-                    except cf.process.BrokenProcessPool as e:  # a solver process died (e.g. a crash in C)
+                    except BrokenProcessPool as e:  # a solver process died (e.g. a crash in C)
                         lost = [(ij, task)] + list(in_flight.values())
                         for k, t in lost:
                             a = {"attempt": t["attempt"], "success": False, "warm_from": t["warm_from"],
