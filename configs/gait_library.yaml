@@ -7,7 +7,7 @@ grid:
 solver: hzd_jax.gait.optimize:solve_gait
 solver_options: {}
 out: ../gaits/cassie_library.npz
-build_dir: null          # default: ../gaits/cassie_library.npz.build (per-gait files and status; not committed)
+build_dir: ../runs/gait_library.build   # per-gait files and status (runs/ is not committed)
 workers: null            # default: one IPOPT process per core
 max_attempts: 3          # warm starts from up to two neighbours, then a cold start
 ray_address: null        # e.g. "auto" inside a Ray cluster

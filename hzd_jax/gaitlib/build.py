@@ -482,7 +482,9 @@ def scan(frontier: Frontier, build_dir: Path) -> int:
 
 def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None = None, use_ray: bool = False,
           progress: Callable[[str], None] | None = None) -> dict:
-    """Build (or resume) the library of `cfg`; returns the summary (see `library_summary`).
+    """Build (or resume) the library of `cfg`; returns the summary (`summary.library_file_summary` of the
+    written library plus this run's wall_seconds, solved_before, solved_this_run, attempts_this_run, workers,
+    executor).
 
     workers / ray_address override the config's; use_ray=True runs a local Ray runtime.
     """
