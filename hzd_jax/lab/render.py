@@ -51,7 +51,37 @@ def scene_for(run_dir: Path, rollout: int):
 
 def render_rollout(run_dir: str | Path, which: str = "worst", width: int = 320, height: int = 240,
                    fps: float = 25.0, n_tiles: int = 6) -> dict:
-    """Write RUN_DIR/render/<which>.gif and <which>_tiles.png; returns their paths and facts."""
+    """Write RUN_DIR/render/<which>.gif and <which>_tiles.png; returns their paths and facts.
+
+    Renders in this process when mujoco was imported here with a headless backend (egl,
+    osmesa) or a display is available; otherwise (e.g. glfw chosen without a display, whose
+    failed context creation can abort the process) in a child process with MUJOCO_GL=egl,
+    then osmesa.
+    """
+    import os
+    import subprocess
+    import sys
+
+    import mujoco.gl_context
+
+    backend = mujoco.gl_context.GLContext.__module__.rsplit(".", 1)[-1]
+    errors = []
+    if backend in ("egl", "osmesa") or os.environ.get("DISPLAY"):
+        try:
+            return _render(run_dir, which, width, height, fps, n_tiles)
+        except RenderError as e:
+            errors.append(str(e))
+
+    for gl in ("egl", "osmesa"):
+        cmd = [sys.executable, "-m", "hzd_jax.lab.render", str(run_dir), which, str(width), str(height), str(fps), str(n_tiles)]
+        r = subprocess.run(cmd, env={**os.environ, "MUJOCO_GL": gl}, capture_output=True, text=True, timeout=600)
+        if r.returncode == 0:
+            return json.loads(r.stdout.strip().splitlines()[-1])
+        errors.append(f"MUJOCO_GL={gl}: " + (r.stderr.strip().splitlines() or ["failed"])[-1])
+    raise RenderError("; ".join(errors))
+
+
+def _render(run_dir, which, width, height, fps, n_tiles) -> dict:
     import mujoco
 
     run_dir = Path(run_dir)
@@ -66,7 +96,8 @@ def render_rollout(run_dir: str | Path, which: str = "worst", width: int = 320, 
     except Exception as e:  # backend failure: say which and why
         import os
 
-        raise RenderError(f"mujoco.Renderer failed with MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')}: {e}") from e
+        raise RenderError(f"mujoco.Renderer failed in this process (MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')} "
+                          f"when checked now): {e}") from e
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.distance, cam.elevation, cam.azimuth = 3.0, -12.0, 90.0
@@ -95,3 +126,10 @@ def render_rollout(run_dir: str | Path, which: str = "worst", width: int = 320, 
     iio.imwrite(tile_path, tiles)
     return {"which": which, "rollout": rid, "gif": str(gif), "tiles": str(tile_path), "frames": len(frames),
             "tile_times": [float(i * every / cfg.record_hz) for i in idx], "score": float(tr["score"])}
+
+
+if __name__ == "__main__":  # child process of render_rollout: python -m hzd_jax.lab.render RUN_DIR WHICH W H FPS N
+    import sys
+
+    a = sys.argv[1:]
+    print(json.dumps(_render(a[0], a[1], int(a[2]), int(a[3]), float(a[4]), int(a[5]))))
