@@ -98,7 +98,8 @@ def main() -> None:
     if not a.summarize_only:
         s = build(cfg, workers=a.workers, progress=lambda m: print(m, flush=True))
     res = measure(cfg, s)
-    out = a.out or f"benchmarks/results/library_build_cpu{res['env']['cpu_count']}_{res['env']['date'][:10]}.json"
+    out = a.out or (f"benchmarks/results/library_build_{Path(a.config).stem}_cpu{res['env']['cpu_count']}_"
+                    f"{res['env']['date'][:10]}.json")
     write(res, out)
     pg = res["per_gait"]
     print(f"{res['converged']}/{res['count']} converged in {res['wall_seconds']:.0f} s wall "

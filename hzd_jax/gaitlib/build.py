@@ -522,6 +522,7 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
             ex = _Processes(workers)
         t0 = time.perf_counter()
         started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        load_start = os.getloadavg()[0]  # other work on the machine slows the solves: recorded with the run
         attempts_run = 0
         interrupted = False
         in_flight: dict = {}
@@ -575,7 +576,8 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
         wall = time.perf_counter() - t0
         run = {"started": started, "wall_seconds": wall, "solved_before": n_before,
                "solved_this_run": len(fr.solved) - n_before, "attempts_this_run": attempts_run,
-               "workers": ex.slots, "executor": ex.name, "host": socket.gethostname(), "cpu_count": os.cpu_count()}
+               "workers": ex.slots, "executor": ex.name, "host": socket.gethostname(), "cpu_count": os.cpu_count(),
+               "load_average_1min": [load_start, os.getloadavg()[0]]}
         with open(bd / "runs.jsonl", "a") as f:  # one line per completed run (the benchmark sums them)
             f.write(json.dumps(run) + "\n")
         summary = assemble(cfg, fr, bd, model_hash)
