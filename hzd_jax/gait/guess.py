@@ -36,14 +36,16 @@ def ik_domain(wm: WalkingModel, m, stance: str, vx: float, vy: float, N: int, T:
     hol, _, _ = wm.hol(stance)
     tau = np.linspace(0, 1, N)
     L, Ly = vx * T, vy * T
+    # the two impacts' widths differ by 2 |vy| T (see problem.py): keep the narrow one >= 0.16 m
+    width = max(STEP_WIDTH, 0.16 + abs(Ly))
     out = np.zeros((22, N))
     q = q_seed.copy()
     spring_idx = [spec.qvel_index(s, j) for s in spec.SIDES for j in spec.SPRING_JOINTS]
     for k, t in enumerate(tau):
         px = -L / 2 + L * t
-        py = -side * (STEP_WIDTH / 2 - PELVIS_SWAY) - Ly / 2 + Ly * t
+        py = -side * (width / 2 - PELVIS_SWAY) - Ly / 2 + Ly * t
         sx = -L + 2 * L * _smooth(t)
-        sy = -side * STEP_WIDTH + (-Ly + 2 * Ly * _smooth(t))
+        sy = -side * width + (-Ly + 2 * Ly * _smooth(t))
         sz = LIFT * np.sin(np.pi * t)
 
         def res(x):

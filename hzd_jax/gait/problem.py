@@ -161,6 +161,7 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
     qdot = wm.qdot.map(N)
     cost = 0
     D = {}
+    widths = []
     for d, st in enumerate(domains):
         sw = spec.other(st)
         Q = V.add(f"q{d}", (22, N), np.tile(qlo[:, None], N), np.tile(qhi[:, None], N))
@@ -208,8 +209,10 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         end = sole(Q[:, N - 1])
         C.add("touchdown", ca.vertcat(end[2], end[4]))
         C.add("impact_velocity", solev(Q[:, N - 1], Vv[:, N - 1])[2], *opts.impact_velocity)
-        width = -end[1] if st == "left" else end[1]  # p_lf^y - p_rf^y
-        C.add("step_width", width, *opts.step_width)
+        width = -end[1] if st == "left" else end[1]  # p_lf^y - p_rf^y at this impact
+        widths.append(width)
+        if not symmetric:
+            C.add("step_width_each", width, opts.step_width[0], np.inf)
         # --- impact onto the next domain (its stance = this swing side)
         C.add("impact", wm.impact(sw)(Q[:, N - 1], Vv[:, N - 1], vplus, Lam) / 10.0)
         # --- cost (trapezoid), joint torques
@@ -221,6 +224,11 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
             uj = gear * U[:, k]
             phi = Q[3:6, k]
             cost = cost + w[k] * (opts.c_u * ca.sumsqr(uj) + ca.dot(ca.DM(opts.c_phi), phi ** 2))
+    # --- step width (Table I) on the cycle's mean width; each impact >= the lower bound.
+    # Per two-step cycle a foot moves by the difference of the two impacts' widths, and the
+    # pelvis by 2 vy T, so Table I's (0.14, 0.35) on every impact admits |vy| <= 0.26 m/s
+    # only; on the mean it admits the paper's vy = +-0.4 m/s. For vy = 0 the two agree.
+    C.add("step_width_mean", sum(widths) / len(widths), *opts.step_width)
     # --- periodicity
     Rm = ca.DM(mirror_q22())
     for d in range(len(domains)):
