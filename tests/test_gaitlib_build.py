@@ -215,6 +215,22 @@ def test_resume_repairs_status_lost_after_gait_file(tmp_path):
     assert st["attempts"][0]["warm_from"] == [0.0, 0.0] and st["attempts"][0]["iterations"] == 20
 
 
+def test_progress_report_of_a_build_dir(tmp_path):
+    import fcntl
+
+    fail = [[0.2, 0.1, "always"]]
+    cfg = _cfg(tmp_path, workers=0, solver_options={"fail": fail})
+    B.build(cfg)
+    B.gait_path(cfg.resolved_build_dir, 0.1, 0.1).unlink()  # as if (0.1, 0.1) were being solved now
+    lock = cfg.resolved_build_dir / "locks" / f"{B.gait_stem(0.1, 0.1)}.lock"
+    with open(lock, "a") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        r = B.progress_report(cfg)
+    assert r["count"] == 12 and r["solved"] == 10 and r["failed"] == [[0.2, 0.1]] and r["in_flight"] == [[0.1, 0.1]]
+    assert r["iterations"]["n"] == 10 and r["attempts"] == 14
+    assert B.progress_report(cfg)["in_flight"] == []
+
+
 def test_failures_are_retried_and_recorded(tmp_path):
     fail = [[0.1, -0.1, "from 0.0,-0.1"], [0.2, 0.1, "always"], [0.0, 0.0, "cold"], [-0.1, 0.1, "raise"]]
     cfg = _cfg(tmp_path, workers=0, solver_options={"fail": fail})

@@ -1,6 +1,7 @@
 """`hzd gaits ...`: build, inspect and plot gait libraries.
 
     hzd gaits build CONFIG [--workers N] [--ray-address ADDR | --ray-local] [--json]
+    hzd gaits status CONFIG [--json]          (progress of a running or stopped build, read-only)
     hzd gaits info LIBRARY [--json]
     hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
 
@@ -31,6 +32,20 @@ def _cmd_build(args) -> int:
         return 130
     emit(s, args.json, format_summary(s))
     return 0 if s["solved"] == s["count"] else 1
+
+
+def _cmd_status(args) -> int:
+    from hzd_jax.cli import emit
+    from hzd_jax.gaitlib.build import progress_report
+    from hzd_jax.gaitlib.config import load_config
+
+    s = progress_report(load_config(args.config))
+    med = s["seconds"]["median"]
+    human = (f"{s['build_dir']}: {s['solved']}/{s['count']} solved, {len(s['in_flight'])} in flight "
+             f"{s['in_flight']}, {len(s['failed'])} failed {s['failed']}, {s['attempts']} attempts; solver seconds "
+             f"median {med if med is None else round(med, 1)}")
+    emit(s, args.json, human)
+    return 0
 
 
 def _cmd_info(args) -> int:
@@ -64,6 +79,11 @@ def register(subparsers) -> None:
     r.add_argument("--ray-local", action="store_true", help="use a local Ray runtime with --workers CPUs")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_build)
+
+    a = g.add_parser("status", help="progress of a (running or stopped) build of a config, read-only")
+    a.add_argument("config", help="YAML build config")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_status)
 
     a = g.add_parser("info", help="grid, converged count and solver statistics of a library file")
     a.add_argument("library", help="library file (.npz)")

@@ -480,6 +480,51 @@ def scan(frontier: Frontier, build_dir: Path) -> int:
     return len(frontier.solved)
 
 
+def progress_report(cfg: BuildConfig) -> dict:
+    """Read-only state of a build directory (a build may be running): solved, failed so far, in flight
+    (gait lock held), attempts, and the distributions of the solved gaits' iterations/seconds/objective."""
+    from .summary import distribution
+
+    bd = cfg.resolved_build_dir
+    if not bd.exists():
+        raise FileNotFoundError(f"build directory not found: {bd} (config {cfg.source})")
+    fr = Frontier(cfg.vx_axis, cfg.vy_axis, cfg.max_attempts)
+    solved, exhausted, running, ok = [], [], [], []
+    n_att = 0
+    for ij in fr.points:
+        vx, vy = fr.speed(ij)
+        sp = status_path(bd, vx, vy)
+        atts = read_status(sp).get("attempts", []) if sp.exists() else []
+        n_att += len(atts)
+        if gait_path(bd, vx, vy).exists():
+            solved.append([vx, vy])
+            ok += [a for a in atts if a.get("success")][:1]
+        elif len(atts) >= cfg.max_attempts:
+            exhausted.append([vx, vy])
+        lock = bd / "locks" / f"{gait_stem(vx, vy)}.lock"
+        if lock.exists() and not gait_path(bd, vx, vy).exists() and _locked(lock):
+            running.append([vx, vy])
+    return {"build_dir": str(bd), "count": len(fr.points), "solved": len(solved), "failed": exhausted,
+            "in_flight": running, "attempts": n_att,
+            "iterations": distribution([a.get("iterations") for a in ok]),
+            "seconds": distribution([a.get("seconds") for a in ok]),
+            "wall_seconds": distribution([a.get("wall_seconds") for a in ok]),
+            "objective": distribution([a.get("objective") for a in ok])}
+
+
+def _locked(path: Path) -> bool:
+    """Whether another process holds the gait's flock (it is being solved)."""
+    import fcntl
+
+    with open(path, "a") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return True
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+        return False
+
+
 def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None = None, use_ray: bool = False,
           progress: Callable[[str], None] | None = None) -> dict:
     """Build (or resume) the library of `cfg`; returns the summary (`summary.library_file_summary` of the
