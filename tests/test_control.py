@@ -17,6 +17,7 @@ from hzd_jax.control.controller import Obs, Params, WalkingController, foot_plac
 from hzd_jax.control.nominal import NominalModel
 from hzd_jax.gaitlib.library import GaitLibrary
 from hzd_jax.gaitlib.record import COEF_SHAPES
+from hzd_jax.model import spec
 
 from .conftest import random_states
 
@@ -140,11 +141,37 @@ def test_step_machine_synthetic_impacts(mj_model, nominal, setup):
 def test_torque_saturation(mj_model, nominal, setup):
     ctl, lib, step = setup
     q, v = random_states(mj_model, 1, seed=9, spread=0.3)[0]
-    params = Params.default(nominal).replace(torque_limit=jnp.full(10, 0.05, jnp.float32))
+    params = Params.default(nominal).replace(torque_limit=jnp.full(10, 0.05, jnp.float32),
+                                             foot_moment_cap=jnp.asarray(0.0, jnp.float32))
     cs = ctl.init(params, _obs(q, v, 0.0))
     u, _, info = step(params, cs, _obs(q, v, 0.05), lib)
     np.testing.assert_allclose(np.asarray(u), np.clip(np.asarray(info.u), -0.05, 0.05), atol=0)
     assert np.abs(np.asarray(info.u)).max() > 0.05
+    # with the foot-moment cap (eq. 4) the stance foot motor stays within (l/2) lambda_z / gear
+    params = params.replace(torque_limit=Params.default(nominal).torque_limit, foot_moment_cap=jnp.asarray(1.0, jnp.float32))
+    u, _, info = step(params, cs, _obs(q, v, 0.05), lib)
+    cap = spec.FOOT_LENGTH / 2 * max(float(info.lam[2]), 0.0) / nominal.gear[ctl.foot_left]
+    assert abs(float(u[ctl.foot_left])) <= cap + 1e-6
+
+
+def test_pd_on_nine_motors_with_passive_stance_foot(mj_model, nominal, setup):
+    """Eq. 21 with the stance foot passive: the PD torque (u - u_ff) x gear is zero at the stance foot and
+    solves (dy/dq_m) tau = -(Kp y + Kd dy) on the other nine motors (dy/dq_m on the stance manifold)."""
+    ctl, lib, step = setup
+    q, v = random_states(mj_model, 1, seed=10, spread=0.1)[0]
+    params = Params.default(nominal)
+    for sr in (False, True):
+        cs = ctl.init(params, _obs(q, v, 0.0), stance_right=sr)
+        _, _, info = step(params, cs, _obs(q, v, 0.05), lib)
+        tau = (np.asarray(info.u) - np.asarray(info.u_ff)) * nominal.gear
+        foot = ctl.foot_right if sr else ctl.foot_left
+        keep = ctl.keep_right if sr else ctl.keep_left
+        assert tau[foot] == 0.0
+        with jax.enable_x64(True):
+            kin = jax.jit(nominal.kinematics)(jnp.asarray(q), sr)
+            Jm = np.asarray(ctl.manifold_output_jacobian(kin))
+        e = np.asarray(params.kp) * np.asarray(info.y) + np.asarray(params.kd) * np.asarray(info.dy)
+        np.testing.assert_allclose(Jm[:, keep] @ tau[keep], -e, rtol=0, atol=2e-3 * (1 + np.abs(e).max()))
 
 
 def _batch(nominal, mj_model, n=8, seed=4):

@@ -39,11 +39,14 @@ One control step:
     subtracts the terms (negative feedback); we follow it. Constraints: stance sole
     (5), achilles rods (2), springs of both legs at their current deflection (4).
  6. PD (eq. 21): u = u_ff - (dy/dq_m)^+ (K_p y + K_d dy), with dy/dq_m the output
-    Jacobian w.r.t. the 10 motor joints on the stance manifold (stance sole flat,
-    rods closed, springs held), a (9, 10) matrix; (.)^+ the minimum-norm inverse.
-    This gives joint-side torques, divided by the gears for motor torque (as in
-    the authors' released code).
- 7. Saturation at the motor limits.
+    Jacobian w.r.t. the motor joints on the stance manifold (stance sole flat,
+    rods closed, springs held). By default the stance foot is passive for the PD
+    (paper Sec. III-A: "we leave the stance foot passive"), so dy/dq_m is the square
+    (9, 9) matrix of the other nine motors; with stance_foot_pd = 1 it is (9, 10)
+    and (.)^+ the minimum-norm inverse. Joint-side torques, divided by the gears
+    for motor torque (as in the authors' released code).
+ 7. Saturation at the motor limits; the stance foot motor also at the foot-moment
+    limit of eq. 4, (l/2) lambda_z (foot_moment_cap; the authors' code does the same).
 """
 
 from __future__ import annotations
@@ -107,9 +110,14 @@ class Params:
     acc_kp: (2,) [1/s^2], acc_kv: (2,) [1/s], acc_ki: (2,) [1/s^2]: acceleration regulator
     acc_decay: () integral decay gamma per control step
     torque_limit: (10,) motor torque limits [N m] (motor side)
-    impact_height: () swing sole height above the stance sole that counts as touch-down [m]
+    impact_height: () height of the swing foot's lowest point above the stance foot's that counts as touch-down [m]
     impact_tau_min: () earliest phase at which touch-down is accepted
     tau_max: () phase at which the step ends in any case (time fallback)
+    stance_foot_pd: () 1.0: the PD of eq. 21 also drives the stance foot motor; 0.0 (default): the
+        stance foot is left to the feedforward ("we leave the stance foot passive", Sec. III-A), and
+        the PD uses the square (9, 9) Jacobian of the other nine motors
+    foot_moment_cap: () 1.0 (default): the stance foot motor torque is bounded by the foot-moment
+        limit of eq. 4, |tau| <= (l/2) lambda_z, with lambda_z the feedforward's normal force; 0.0: off
     """
 
     kp: jax.Array
@@ -126,6 +134,8 @@ class Params:
     impact_height: jax.Array
     impact_tau_min: jax.Array
     tau_max: jax.Array
+    stance_foot_pd: jax.Array
+    foot_moment_cap: jax.Array
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -133,7 +143,8 @@ class Params:
         return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
                    fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
-                   impact_height=a(0.01), impact_tau_min=a(0.5), tau_max=a(1.0))
+                   impact_height=a(0.01), impact_tau_min=a(0.5), tau_max=a(1.0),
+                   stance_foot_pd=a(0.0), foot_moment_cap=a(1.0))
 
 
 @_pytree
@@ -200,6 +211,12 @@ class WalkingController:
         act = np.asarray(spec.ACTUATED_QVEL)
         self.act = act
         self.other = np.array([i for i in range(nominal.nv) if i not in set(act.tolist())])
+        self.P_act = np.eye(nominal.nv)[:, act]  # (nv, 10) selection of the motor dofs
+        self.P_other = np.eye(nominal.nv)[:, self.other]  # (nv, 12)
+        self.foot_left = spec.ACTUATOR_NAMES.index("left_foot")
+        self.foot_right = spec.ACTUATOR_NAMES.index("right_foot")
+        self.keep_left = np.array([i for i in range(len(act)) if i != self.foot_left])
+        self.keep_right = np.array([i for i in range(len(act)) if i != self.foot_right])
 
     # ------------------------------------------------------------ state
     def init(self, params: Params, obs: Obs, stance_right=False, v_last=None) -> CtrlState:
@@ -235,7 +252,7 @@ class WalkingController:
         # ---- 1. step machine
         k_now = select(state.stance_right, kr, kl)
         tau_now = (t - state.t_impact) / T
-        height = k_now.sole_sw[2] - k_now.sole_st[2]
+        height = k_now.foot_low_sw - k_now.foot_low_st  # lowest toe/heel point, swing minus stance
         half = 0.5 * self.control_dt / T  # half a control period: robust to float32 rounding of the time
         impact = ((tau_now >= params.impact_tau_min) & (height <= params.impact_height)) | (tau_now + half >= params.tau_max)
         v_avg = state.v_sum / jnp.maximum(state.n_samples, 1.0)
@@ -276,11 +293,20 @@ class WalkingController:
 
         # ---- 6. PD on the stance manifold
         Jm = self.manifold_output_jacobian(kin)
-        tau_pd = -idyn.min_norm_solve(Jm, params.kp * y + params.kd * dy)
+        e = params.kp * y + params.kd * dy
+        tau_pd10 = -idyn.min_norm_solve(Jm, e)
+        keep = jnp.where(stance_right, jnp.asarray(self.keep_right), jnp.asarray(self.keep_left))  # (9,) motors
+        tau_pd9 = -jnp.linalg.solve(Jm[:, keep], e)
+        tau_pd = jnp.where(params.stance_foot_pd > 0.5, tau_pd10, jnp.zeros_like(tau_pd10).at[keep].set(tau_pd9))
         u = u_ff + tau_pd / jnp.asarray(nm.gear, dtype)
 
-        # ---- 7. saturation
-        ctrl = jnp.clip(u, -params.torque_limit, params.torque_limit)
+        # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
+        lim = params.torque_limit
+        foot = jnp.where(stance_right, self.foot_right, self.foot_left)
+        cap = spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / jnp.asarray(nm.gear, dtype)[foot]
+        lim_foot = jnp.where(params.foot_moment_cap > 0.5, jnp.minimum(lim[foot], cap), lim[foot])
+        lim = lim.at[foot].set(lim_foot)
+        ctrl = jnp.clip(u, -lim, lim)
 
         new = CtrlState(stance_right=stance_right, t_impact=t_impact, v_last=v_last,
                         v_sum=v_sum + v_tilde, n_samples=n_samples + 1.0, v_int=v_int,
@@ -293,9 +319,9 @@ class WalkingController:
         """dy/dq_m (9, 10): outputs w.r.t. the motor joints with the stance sole flat (6 dof),
         the rods closed and the springs held (the other 12 dofs eliminated)."""
         C = jnp.concatenate([kin.Jc[:5], kin.J_roll, kin.Jc[5:]], axis=0)  # (12, nv)
-        Co, Cm = C[:, self.other], C[:, self.act]
-        dqo_dqm = -jnp.linalg.solve(Co, Cm)  # (12, 10)
-        return kin.Jy[:, self.act] + kin.Jy[:, self.other] @ dqo_dqm
+        Po, Pm = (jnp.asarray(P, C.dtype) for P in (self.P_other, self.P_act))  # column selections
+        dqo_dqm = -jnp.linalg.solve(C @ Po, C @ Pm)  # (12, 10)
+        return kin.Jy @ Pm + (kin.Jy @ Po) @ dqo_dqm
 
 
 def foot_placement(yd, delta):

@@ -51,6 +51,7 @@ class Kinematics:
     sole_st, sole_sw: (3,) world positions of the stance and swing soles [m]
     sole_st_yaw: () stance sole yaw [rad]
     pelvis: (3,) world position of the pelvis origin [m]
+    foot_low_st, foot_low_sw: () lowest of the toe and heel points of the stance / swing foot [m]
     J_roll: (1, nv) rate of the stance sole's roll (not a contact constraint of the
         line foot; used to express outputs on the stance manifold, eq. 21)
     """
@@ -62,6 +63,8 @@ class Kinematics:
     sole_sw: jax.Array
     sole_st_yaw: jax.Array
     pelvis: jax.Array
+    foot_low_st: jax.Array
+    foot_low_sw: jax.Array
     J_roll: jax.Array
 
     def tree_flatten(self):
@@ -248,13 +251,15 @@ class NominalModel:
             return y, J
 
         S = jnp.asarray(self.S_spring, dt)
+        low = {s: jnp.minimum(self._site(R, p, f"{s}_toe")[1][2], self._site(R, p, f"{s}_heel")[1][2]) for s in spec.SIDES}
 
         def kin(st):
             sw = spec.other(st)
             y, J = side_outputs(st)
             Jc = jnp.concatenate([sole_rows[st][0], J_ach, S], axis=0)
             return Kinematics(y=y, Jy=J, Jc=Jc, sole_st=sole[st][0], sole_sw=sole[sw][0],
-                              sole_st_yaw=sole[st][1], pelvis=p[0], J_roll=sole_rows[st][2])
+                              sole_st_yaw=sole[st][1], pelvis=p[0], foot_low_st=low[st], foot_low_sw=low[sw],
+                              J_roll=sole_rows[st][2])
 
         return kin("left"), kin("right")
 

@@ -1,0 +1,128 @@
+"""`hzd walk`: the Sec. IV walking controller on the simulated robot (MJX or MuJoCo C).
+
+    hzd walk --vx VX --vy VY --seconds S [--library PATH | --gait PATH] [--schedule FILE]
+             [--engine mjx|mujoco] [--start gait|stand] [--plots DIR] [--out FILE] [--json]
+
+--library/--gait accept a library file or a single gait file (a 1 x 1 library).
+JSON keys: survived, seconds_walked, velocity_error (max over steps ending after 3 s
+of |step-averaged pelvis velocity - command| [m/s]), output_rms (per output),
+peak_torque (per motor, motor side [N m]), and more (see control/metrics.py).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def walk(vx: float, vy: float, seconds: float, library: str | None = None, schedule: str | None = None,
+         engine: str = "mjx", start: str = "gait", terrain: str = "flat"):
+    """Run one robot; returns (summary dict, Record of NumPy arrays, controller)."""
+    os.environ.setdefault(
+        "XLA_FLAGS",
+        "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
+    )
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+
+    jax.config.update("jax_cpu_enable_async_dispatch", False)
+    from ..control.controller import Obs, Params, WalkingController
+    from ..control.gaits import load_gaits, nearest_x0
+    from ..control.metrics import summarize
+    from ..control.nominal import NominalModel
+    from ..control.rollout import Schedule, load_schedule, make_mjx_rollout, rollout_mujoco
+    from ..gaitlib.library import default_library_path
+    from ..model import assets
+
+    if engine not in ("mjx", "mujoco"):
+        raise ValueError(f"--engine must be mjx or mujoco, got {engine!r}")
+    if start not in ("gait", "stand"):
+        raise ValueError(f"--start must be gait or stand, got {start!r}")
+    if not seconds > 0:
+        raise ValueError(f"--seconds must be positive, got {seconds}")
+    path = Path(library) if library else default_library_path()
+    m = assets.load_model(terrain)
+    lib, x0s = load_gaits(path, assets.file_hash())
+    sched = load_schedule(schedule) if schedule else Schedule.constant(vx, vy)
+    v0 = np.asarray(sched.commands[0], float)
+    nominal = NominalModel.from_mjmodel(assets.load_model("flat"))
+    ctl = WalkingController(nominal, lib.step_time)
+    params = Params.default(nominal, command=v0)
+
+    d = mujoco.MjData(m)
+    if start == "gait":
+        x0 = nearest_x0(lib, x0s, *v0)
+        d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
+        v_last = np.clip(v0, [lib.vx_axis[0], lib.vy_axis[0]], [lib.vx_axis[-1], lib.vy_axis[-1]])
+    else:
+        mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
+        v_last = np.zeros(2)
+    mujoco.mj_forward(m, d)
+    f32 = jnp.float32
+    obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
+    cs = ctl.init(params, obs0, stance_right=False, v_last=v_last)
+    n_steps = int(round(seconds / ctl.control_dt))
+    n_sub = int(round(ctl.control_dt / m.opt.timestep))
+    t0 = time.perf_counter()
+    if engine == "mujoco":
+        step = jax.jit(ctl.step)
+        step.lower(params, cs, obs0, lib).compile()
+        t1 = time.perf_counter()
+        rec = rollout_mujoco(ctl, m, d, params, cs, lib, sched, n_steps, step_fn=step)
+    else:
+        from mujoco import mjx
+
+        mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+        run = jax.jit(make_mjx_rollout(ctl, n_sub, n_steps)).lower(mx, dx, params, cs, lib, sched).compile()
+        t1 = time.perf_counter()
+        _, rec = jax.block_until_ready(run(mx, dx, params, cs, lib, sched))
+        rec = jax.tree_util.tree_map(np.asarray, rec)
+    t2 = time.perf_counter()
+    s = summarize(rec, ctl.control_dt, seconds)
+    s.update(engine=engine, start=start, library=str(path), terrain=terrain, command=v0.tolist(),
+             schedule=str(schedule) if schedule else None, compile_seconds=t1 - t0, wall_seconds=t2 - t1,
+             gait_grid={"vx": list(lib.vx_axis), "vy": list(lib.vy_axis)})
+    return s, rec, ctl
+
+
+def _cmd_walk(args) -> int:
+    from ..cli import emit
+
+    s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start)
+    if args.plots:
+        from ..control.plots import walk_plots
+
+        s["plots"] = walk_plots(rec, ctl, args.plots)
+    if args.out:
+        from ..control.record_io import save_record
+
+        save_record(args.out, rec, s)
+    human = (f"{s['engine']}: {'walked' if s['survived'] else 'FELL after'} {s['seconds_walked']:.2f} s, "
+             f"{s['n_steps']} steps; velocity error after 3 s (max over steps) {s['velocity_error']:.3f} m/s; "
+             f"peak |u| {max(s['peak_torque'].values()):.2f} N m; compile {s['compile_seconds']:.1f} s, "
+             f"run {s['wall_seconds']:.1f} s")
+    short = {k: v for k, v in s.items() if k != "step_velocities"}
+    emit(short if not args.full_json else s, args.json, human)
+    return 0 if s["survived"] else 1
+
+
+def register(sub) -> None:
+    a = sub.add_parser("walk", help="walk with the Sec. IV inverse-dynamics controller")
+    a.add_argument("--vx", type=float, default=0.0, help="commanded forward velocity [m/s]")
+    a.add_argument("--vy", type=float, default=0.0, help="commanded lateral velocity [m/s]")
+    a.add_argument("--seconds", type=float, default=20.0, help="simulated time [s]")
+    a.add_argument("--library", "--gait", dest="library", help="library file or single gait file "
+                   "(default gaits/cassie_library.npz)")
+    a.add_argument("--schedule", help='JSON {"segments": [{"t": 0, "vx": .., "vy": ..}, ...]} (overrides --vx/--vy)')
+    a.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx")
+    a.add_argument("--start", choices=("gait", "stand"), default="gait",
+                   help="initial state: the gait's initial state (nearest grid gait) or the standing keyframe")
+    a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
+    a.add_argument("--out", help="write the recorded rollout (.npz)")
+    a.add_argument("--full-json", action="store_true", help="include per-step velocities in the JSON")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_walk)
