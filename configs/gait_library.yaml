@@ -5,7 +5,7 @@ grid:
   vx: [-0.6, 1.2, 0.1]   # [min, max, step] forward speed [m/s]
   vy: [-0.4, 0.4, 0.1]   # [min, max, step] lateral speed [m/s]
 solver: hzd_jax.gait.optimize:solve_gait
-solver_options: {}
+solver_options: {}       # passed to solve_gait; e.g. {"ipopt.max_cpu_time": 300} turns a stuck attempt into a retry
 out: ../gaits/cassie_library.npz
 build_dir: ../runs/gait_library.build   # per-gait files and status (runs/ is not committed)
 workers: null            # default: one IPOPT process per core
