@@ -36,7 +36,8 @@ def _coef(vx, vy, shape, salt):
     return salt + 0.5 * k + vx * (1 + 0.01 * k) - 2.0 * vy * (1 - 0.003 * k)
 
 
-def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None, options: dict | None = None) -> GaitRecord:
+def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None,
+                  options: dict | None = None) -> GaitRecord:
     """Test double of hzd_jax.gait.optimize.solve_gait (orchestration tests only).
 
     options: fail: list of [vx, vy, how] with how = "cold" (cold starts fail), "always",
@@ -248,6 +249,7 @@ def test_failures_are_retried_and_recorded(tmp_path):
     st = json.loads(B.status_path(cfg.resolved_build_dir, 0.2, 0.1).read_text())
     assert len(st["attempts"]) == 3 and st["attempts"][-1]["warm_from"] is None and not st["solved"]
     assert all(a["status"] == "Infeasible_Problem_Detected" for a in st["attempts"])
+    assert GaitRecord.load(st["attempts"][2]["record"]).stats["success"] is False  # kept for diagnosis
     # a solver exception is an attempt's error, not a crash of the build
     st = json.loads(B.status_path(cfg.resolved_build_dir, -0.1, 0.1).read_text())
     assert len(st["attempts"]) == 3 and "RuntimeError: scripted crash" in st["attempts"][0]["error"]

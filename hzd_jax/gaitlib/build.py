@@ -5,6 +5,7 @@ Layout of a build (the build directory, default `<out>.build/`):
     build.json                       solver, solver options and model hash the build was started with
     gait_vx+0.30_vy-0.10.npz         a solved gait (GaitRecord.save, atomic); present <=> solved
     gait_vx+0.30_vy-0.10.json        the gait's status: every attempt (warm start, solver account, error)
+    failed/gait_..._attempt1.npz     the record a failed attempt returned (for diagnosis; never read back)
     locks/gait_...lock               flock held by the process solving the gait
 
 Continuation: the scheduler (`Frontier`) keeps a frontier. The grid point nearest to (0, 0)
@@ -258,9 +259,12 @@ def run_task(task: dict) -> str:
                                                    "max_constraint_violation")})
             attempt["success"] = bool(st.get("success", False))
             attempt["error"] = None
+            rec.meta["build_warm_from"] = task["warm_from"]  # lets a resume repair the status file
             if attempt["success"]:
-                rec.meta["build_warm_from"] = task["warm_from"]  # lets a resume repair the status file
                 rec.save(gpath)
+            else:  # kept for diagnosis, never read by the build
+                fp = build_dir / "failed" / f"{gait_stem(vx, vy)}_attempt{task['attempt']}.npz"
+                attempt["record"] = str(rec.save(fp))
         except Exception as e:  # the attempt failed; the build goes on (retry from another start)
             attempt["error"] = f"{type(e).__name__}: {e}"
         attempt["wall_seconds"] = time.perf_counter() - t0
