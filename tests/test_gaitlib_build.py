@@ -311,8 +311,9 @@ print(json.dumps({{"solved": s["solved"], "this_run": s["solved_this_run"], "bef
 """
 
 
-def test_resume_after_kill_9(tmp_path):
-    """Really kill -9 a running build (2 worker processes) mid-way, then resume it."""
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
+def test_resume_after_kill(tmp_path, sig):
+    """Really kill -9 (or Ctrl-C) a running build (2 worker processes) mid-way, then resume it."""
     opts = {"log": str(tmp_path / "solves.log"), "sleep": 0.8}
     script = _BUILD_SCRIPT.format(solver=DOUBLE, opts=opts, out=str(tmp_path / "lib.npz"))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -321,8 +322,8 @@ def test_resume_after_kill_9(tmp_path):
     t0 = time.time()
     while len(list(bd.glob("gait_*.npz"))) < 4 and time.time() - t0 < 120:
         time.sleep(0.05)
-    p.send_signal(signal.SIGKILL)
-    p.wait(30)
+    p.send_signal(sig)
+    assert p.wait(30) != 0
     n_killed = len(list(bd.glob("gait_*.npz")))
     assert 4 <= n_killed < 12
     time.sleep(1.5)  # orphaned workers (if any survived) would finish their solves now
