@@ -84,14 +84,29 @@ def test_plot_values_and_validation(double_library, tmp_path):
     w = np.array([1, 6, 15, 20, 15, 6, 1]) / 64.0
     np.testing.assert_allclose(data["base_y_acceleration"][2][solved], (arrays["ddq"][..., 0, 1, :] @ w)[solved])
     assert np.isnan(data["swing_hip_roll"][:, 3, 2]).all()  # the failed gait is blank
-    # validation: a one-row grid cannot be contoured; a non-library file is refused
+    # validation: a single gait cannot be plotted over speeds; a non-library file is refused
     from hzd_jax.gaitlib.record import save_library
 
-    one = save_library(tmp_path / "one.npz", [0.0, 0.1], [0.0], {}, {"model_hash": "x"})
-    with pytest.raises(ValueError, match="at least 2 speeds"):
+    one = save_library(tmp_path / "one.npz", [0.0], [0.0], {}, {"model_hash": "x"})
+    with pytest.raises(ValueError, match="at least 2 speeds on one axis"):
         plot_library(one, tmp_path / "o")
     two = save_library(tmp_path / "two.npz", [0.0, 0.1], [0.0, 0.1], {}, {"model_hash": "x"})
     with pytest.raises(ValueError, match="no solved gait"):
         plot_library(two, tmp_path / "o")
+    # one row of speeds (vy = 0.1 only): line plots; the data are the same Bézier values
+    row = {k: v[:, 2:3] for k, v in arrays.items() if k in ("alpha", "ddq", "p_xy", "v_xy", "u", "lam", "x0")}
+    from hzd_jax.gaitlib.record import GaitRecord
+
+    def _rec(i):
+        z = np.zeros
+        return GaitRecord(vx=float(arrays["vx_axis"][i]), vy=0.1, t=z((2, 3)), qpos=z((2, 3, 23)), qvel=z((2, 3, 22)),
+                          qacc=z((2, 3, 22)), ctrl=z((2, 3, 10)), wrench=z((2, 3, 7)), stats={"success": True},
+                          meta={}, **{k: row[k][i, 0] for k in row})
+    p = save_library(tmp_path / "row.npz", arrays["vx_axis"][:3], [0.1], {(i, 0): _rec(i) for i in range(3)},
+                     {"model_hash": "x"})
+    s = plot_library(p, tmp_path / "row")
+    row_data = np.load(tmp_path / "row" / "figures_data.npz")
+    np.testing.assert_allclose(row_data["swing_leg_length"][:, :, 0], data["swing_leg_length"][:, :3, 2])
+    assert Path(s["files"][0]).stat().st_size > 1000
     r = _hzd("gaits", "plot", str(tmp_path / "nothing.npz"), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "nothing.npz" in r.stderr

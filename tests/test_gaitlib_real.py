@@ -66,6 +66,22 @@ def test_tiny_real_library_interpolates(tiny):
         assert bool(lib.interpolate(0.05, 0.1)[1])  # vy = 0.1 is off this one-row grid
 
 
+def test_tiny_real_library_plots(tiny, tmp_path):
+    from hzd_jax.gaitlib.plots import plot_library
+    from hzd_jax.model import spec
+
+    cfg, _ = tiny
+    r = plot_library(cfg.out, tmp_path)
+    assert r["solved"] == 2 and all((tmp_path / f).exists() for f in ("fig4_outputs.png", "fig5_base_acceleration.png"))
+    data = np.load(tmp_path / "figures_data.npz")
+    arrays, _ = load_library_arrays(cfg.out)
+    k = spec.OUTPUT_NAMES.index("swing_leg_length")
+    np.testing.assert_allclose(data["swing_leg_length"][0], arrays["alpha"][:, :, 0, k, 0])
+    np.testing.assert_allclose(data["swing_leg_length"][-1], arrays["alpha"][:, :, 0, k, 6])
+    # the swing leg is shortened mid-step (foot clearance, Table I) against lift-off
+    assert (data["swing_leg_length"][2] < data["swing_leg_length"][0] - 0.03).all()
+
+
 def test_shipped_library_summary_and_plots(tmp_path):
     from hzd_jax.gaitlib.library import default_library_path, load_library
     from hzd_jax.gaitlib.plots import plot_library

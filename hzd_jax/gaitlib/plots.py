@@ -6,7 +6,8 @@ Fig. 5: contours over (vx, vy) of the floating-base x and y accelerations [m/s^2
 rows 0 and 1, MuJoCo qvel space: world frame) at the same phases.
 
 Both are drawn for one stance domain (default 0 = left stance). Values come from the
-library's Bézier coefficients (alpha, ddq) evaluated at tau; unsolved gaits are blank.
+library's Bézier coefficients (alpha, ddq) evaluated at tau; unsolved gaits are blank. A
+library with a single value on one speed axis gets line plots against the other speed.
 """
 
 from __future__ import annotations
@@ -68,6 +69,34 @@ def _grid_figure(rows, vx, vy, taus, title, path):
     return path
 
 
+def _line_figure(rows, speed, speed_name, taus, title, path):
+    """A library with one speed axis of length 1: each output against the other speed, one line per tau."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rows), 1, figsize=(6.0, 2.4 * len(rows)), sharex=True, squeeze=False,
+                             constrained_layout=True)
+    colors = plt.cm.viridis(np.linspace(0, 1, len(taus)))
+    for r, (label, z) in enumerate(rows):
+        ax = axes[r, 0]
+        for c, tau in enumerate(taus):
+            ax.plot(speed, z[c], "o-", color=colors[c], label=f"tau = {tau:g}")
+        ax.set_ylabel(label)
+        if r == 0:
+            ax.legend(fontsize=7, ncol=len(taus))
+    axes[-1, 0].set_xlabel(f"{speed_name} [m/s]")
+    fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.part{path.suffix}")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
 def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus=TAUS,
                  model_hash: str | None = None) -> dict:
     """Write fig4_outputs.png and fig5_base_acceleration.png (and their data, figures_data.npz)
@@ -75,8 +104,8 @@ def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus
     library = Path(library)
     arrays, meta = load_library_arrays(library, model_hash)
     vx, vy = np.asarray(arrays["vx_axis"], float), np.asarray(arrays["vy_axis"], float)
-    if len(vx) < 2 or len(vy) < 2:
-        raise ValueError(f"{library}: contour plots need at least 2 speeds on each axis; the grid has "
+    if len(vx) < 2 and len(vy) < 2:
+        raise ValueError(f"{library}: the plots need at least 2 speeds on one axis; the grid has "
                          f"{len(vx)} vx and {len(vy)} vy values")
     solved = np.asarray(arrays["solved"], bool)
     if not solved.any():
@@ -88,10 +117,16 @@ def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus
     f4 = [(f"{n} [{FIG4_UNITS[n]}]", contour_data(arrays, "alpha", spec.OUTPUT_NAMES.index(n), domain, taus))
           for n in FIG4_OUTPUTS]
     f5 = [(f"{n} [m/s^2]", contour_data(arrays, "ddq", k, domain, taus)) for n, k in FIG5_ROWS]
-    p4 = _grid_figure(f4, vx, vy, taus, f"Fig. 4: swing-leg outputs over the step ({side} stance)",
-                      out_dir / "fig4_outputs.png")
-    p5 = _grid_figure(f5, vx, vy, taus, f"Fig. 5: floating-base accelerations ({side} stance)",
-                      out_dir / "fig5_base_acceleration.png")
+    t4 = f"Fig. 4: swing-leg outputs over the step ({side} stance)"
+    t5 = f"Fig. 5: floating-base accelerations ({side} stance)"
+    if len(vx) > 1 and len(vy) > 1:
+        p4 = _grid_figure(f4, vx, vy, taus, t4, out_dir / "fig4_outputs.png")
+        p5 = _grid_figure(f5, vx, vy, taus, t5, out_dir / "fig5_base_acceleration.png")
+    else:  # one row or column of speeds: lines instead of contours
+        speed, name, sq = (vx, "vx", lambda z: z[:, :, 0]) if len(vy) == 1 else (vy, "vy", lambda z: z[:, 0, :])
+        p4 = _line_figure([(lb, sq(z)) for lb, z in f4], speed, name, taus, t4, out_dir / "fig4_outputs.png")
+        p5 = _line_figure([(lb, sq(z)) for lb, z in f5], speed, name, taus, t5,
+                          out_dir / "fig5_base_acceleration.png")
     data = {"vx": vx, "vy": vy, "tau": np.asarray(taus, float)}
     data.update({n: z for n, (_, z) in zip(FIG4_OUTPUTS, f4)})
     data.update({("base_x_acceleration", "base_y_acceleration")[i]: z for i, (_, z) in enumerate(f5)})
