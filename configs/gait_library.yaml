@@ -5,7 +5,8 @@ grid:
   vx: [-0.6, 1.2, 0.1]   # [min, max, step] forward speed [m/s]
   vy: [-0.4, 0.4, 0.1]   # [min, max, step] lateral speed [m/s]
 solver: hzd_jax.gait.optimize:solve_gait
-solver_options: {}       # passed to solve_gait; e.g. {"ipopt.max_cpu_time": 300} turns a stuck attempt into a retry
+solver_options: {"ipopt.max_wall_time": 600}   # a stuck attempt becomes a retry (same as gait_library_half.yaml:
+                                                # the build directory refuses other options)
 out: ../gaits/cassie_library.npz
 build_dir: ../runs/gait_library.build   # per-gait files and status (runs/ is not committed)
 workers: null            # default: one IPOPT process per core
