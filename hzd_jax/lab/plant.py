@@ -126,6 +126,7 @@ def randomize(m_nominal, group: str, samples: list[dict]):
     nominal = {f: np.array(getattr(m_nominal, f)) for f in fields}
     out = {f: np.empty((len(samples),) + nominal[f].shape, nominal[f].dtype) for f in fields}
     hid = 0
+    heights: dict[tuple, np.ndarray] = {}  # rough terrains by (amplitude, wavelength, seed): generated once
     for i, p in enumerate(samples):
         for f in fields:
             getattr(m, f)[...] = nominal[f]
@@ -155,8 +156,11 @@ def randomize(m_nominal, group: str, samples: list[dict]):
             nrow, ncol = m.hfield_nrow[hid], m.hfield_ncol[hid]
             sx, sy, sz, _ = m.hfield_size[hid]
             amp = p["terrain.amplitude"]
-            hf = assets.heightfield(nrow, ncol, (sx, sy), amp, p["terrain.wavelength"], int(p["terrain.seed"]))
-            m.hfield_data[:] = (hf * amp / sz).reshape(-1)
+            key = (amp, p["terrain.wavelength"], int(p["terrain.seed"]))
+            if key not in heights:
+                hf = assets.heightfield(nrow, ncol, (sx, sy), amp, key[1], key[2])
+                heights[key] = (hf * amp / sz).reshape(-1)
+            m.hfield_data[:] = heights[key]
             gid = int(np.nonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD)[0][0])
             m.geom_pos[gid, 2] = -0.5 * amp
         mujoco.mj_setConst(m, d)

@@ -1,8 +1,10 @@
 """Headless rendering of stored rollouts with mujoco.Renderer: a GIF and a tile strip (paper Fig. 8).
 
-mujoco picks its OpenGL backend from MUJOCO_GL when it is first imported; the
-`hzd` command sets MUJOCO_GL=egl unless it is set. `render_rollout` raises
-RenderError with the backend's message if no context can be made.
+mujoco picks its OpenGL backend from MUJOCO_GL when it is first imported (and fails to
+import at all if MUJOCO_GL names a backend whose library is missing), so nothing sets it
+globally: `render_rollout` renders in this process when mujoco already runs on a headless
+backend, else in a child process with MUJOCO_GL=egl, then osmesa, and raises RenderError
+with each backend's message if no context can be made.
 """
 
 from __future__ import annotations

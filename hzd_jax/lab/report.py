@@ -21,7 +21,7 @@ import numpy as np
 
 from ..model import spec
 from .config import PARAMS
-from .sweep import read_table
+from .sweep import read_table, table_path
 
 WHICH = ("worst", "median", "best")
 COLORS = {"worst": "tab:red", "median": "tab:blue", "best": "tab:green"}
@@ -52,7 +52,7 @@ def _binned(x: np.ndarray, y: np.ndarray, max_levels: int = 10):
             np.array([(x == v).sum() for v in levels])
     levels = np.unique(x)
     if len(levels) <= max_levels:
-        return [f"{v:g}" for v in levels], levels, np.array([y[x == v].mean() for v in levels]), \
+        return [f"{v:.3g}" for v in levels], levels, np.array([y[x == v].mean() for v in levels]), \
             np.array([(x == v).sum() for v in levels])
     edges = np.unique(np.quantile(x, np.linspace(0, 1, 9)))
     b = np.clip(np.digitize(x, edges[1:-1]), 0, len(edges) - 2)
@@ -131,7 +131,7 @@ def fig_survival_map(t: dict, a: str, b: str, path: Path) -> Path:
     return _save(fig, path)
 
 
-def fig_velocity(traj: dict, dt: float, path: Path) -> Path:
+def fig_velocity(traj: dict, dt: float, path: Path, fail_times: dict | None = None) -> Path:
     plt = _plt()
     fig, axs = plt.subplots(3, 1, figsize=(7.5, 6.5), sharex=True)
     for w, tr in traj.items():
@@ -144,12 +144,16 @@ def fig_velocity(traj: dict, dt: float, path: Path) -> Path:
             on = tt[tr["push"].astype(bool)]
             for ax in axs:
                 ax.axvspan(on.min() - dt, on.max(), color=COLORS[w], alpha=0.08)
+        ft = (fail_times or {}).get(w, np.nan)
+        if np.isfinite(ft):
+            for ax in axs:
+                ax.axvline(ft, color=COLORS[w], ls=":", lw=1.5)
     axs[0].set_ylabel("pelvis $v_x$ [m/s]")
     axs[1].set_ylabel("pelvis $v_y$ [m/s]")
     axs[2].set_ylabel("output error RMS")
     axs[2].set_xlabel("time [s]")
     axs[0].legend(fontsize=8)
-    axs[0].set_title("velocity tracking (dashed: command; shaded: push)")
+    axs[0].set_title("velocity tracking (dashed: command; shaded: push; dotted: failure)")
     for ax in axs:
         ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -230,7 +234,7 @@ def _fmt(v) -> str:
 def make_report(run_dir: str | Path, render: bool = True) -> dict:
     """Write RUN_DIR/report/index.html (self-contained) and its PNGs; returns a summary."""
     run_dir = Path(run_dir)
-    res = run_dir / "results.parquet"
+    res = table_path(run_dir / "results")
     if not res.exists():
         raise FileNotFoundError(f"{res}: no results (run `hzd sweep CONFIG --out {run_dir}` first)")
     t = read_table(res)
@@ -252,7 +256,10 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
         z = np.load(tpath)
         traj = {w: {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith(w + "/")} for w in WHICH}
         dt = 1.0 / cfg["record_hz"]
-        figs.append((fig_velocity(traj, dt, out / "velocity_tracking.png"), "velocity and output tracking (Fig. 7-like)"))
+        rid = {int(r): i for i, r in enumerate(t["rollout"])}
+        fails = {w: float(t["fail_time"][rid[int(tr["rollout"])]]) for w, tr in traj.items()}
+        figs.append((fig_velocity(traj, dt, out / "velocity_tracking.png", fails),
+                     "velocity and output tracking (Fig. 7-like)"))
         figs.append((fig_phase(traj, out / "phase_portraits.png"), "phase portraits of the left knee and hip pitch (Fig. 6-like)"))
     from ..model import assets
 

@@ -174,12 +174,34 @@ def atomic_write_json(path: Path, obj) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
 
 
-def write_table(path: Path, columns: dict) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+def has_parquet() -> bool:
+    try:
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
+
+def table_path(base: Path) -> Path:
+    """The table file for a base path without suffix: Parquet where pyarrow is installed, else .npz
+    (e.g. on an offline GPU machine). An existing file of either kind wins (resume across machines)."""
+    for ext in (".parquet", ".npz"):
+        if base.with_suffix(ext).exists():
+            return base.with_suffix(ext)
+    return base.with_suffix(".parquet" if has_parquet() else ".npz")
+
+
+def write_table(path: Path, columns: dict) -> None:
+    """One row per rollout, atomically: Parquet (.parquet) or NumPy (.npz)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    pq.write_table(pa.table(columns), tmp)
+    if path.suffix == ".npz":
+        with open(tmp, "wb") as f:
+            np.savez(f, **{k: np.asarray(v) for k, v in columns.items()})
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pq.write_table(pa.table(columns), tmp)
     os.replace(tmp, path)
 
 
@@ -191,6 +213,10 @@ def write_npz(path: Path, arrays: dict) -> None:
 
 
 def read_table(path: Path) -> dict:
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
     import pyarrow.parquet as pq
 
     t = pq.read_table(path)
@@ -263,7 +289,9 @@ class _Group:
 
 
 def _chunk_path(run_dir: Path, cid: int, kind: str) -> Path:
-    return run_dir / "chunks" / (f"chunk_{cid:05d}.parquet" if kind == "table" else f"traj_{cid:05d}.npz")
+    if kind == "table":
+        return table_path(run_dir / "chunks" / f"chunk_{cid:05d}")
+    return run_dir / "chunks" / f"traj_{cid:05d}.npz"
 
 
 def _candidates(score: np.ndarray) -> np.ndarray:
@@ -369,7 +397,8 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     table = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     order = np.argsort(table["rollout"], kind="stable")
     table = {k: v[order] for k, v in table.items()}
-    write_table(run_dir / "results.parquet", table)
+    results = table_path(run_dir / "results")
+    write_table(results, table)
     chosen = gather_trajectories(run_dir, chunks, table)
     n_ctrl = round(cfg.duration * 1000)
     lib_hash = groups[next(iter(groups))].ctl.library_hash if groups else None
@@ -378,7 +407,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     causes = {k: int(v) for k, v in zip(*np.unique(table["cause"], return_counts=True))}
     summary = {
         "rollouts": int(len(table["rollout"])), "survival_rate": survival, "seconds": seconds,
-        "results": str(run_dir / "results.parquet"), "run_dir": str(run_dir),
+        "results": str(results), "run_dir": str(run_dir),
         "chunks": len(chunks), "chunks_run": len(todo), "chunks_skipped": skipped,
         "rollouts_run": n_run, "compile_seconds": compile_s, "run_seconds": t_run,
         "rollouts_per_s": n_run / t_run if t_run > 0 else None,
