@@ -206,3 +206,22 @@ def test_batch_matches_unbatched_and_compiles_once(mj_model, nominal, setup):
         step(ps2[i], css[i], obs2[i], lib)
     assert vstep._cache_size() == 1
     assert step._cache_size() == 1
+
+
+def test_lab_adapter_matches_controller(mj_model, nominal, setup):
+    """The lab-interface wrapper gives the controller's torques with the lab Obs's command."""
+    from hzd_jax.control.lab_adapter import LabWalkingController
+    from hzd_jax.lab.controller import Obs as LabObs
+
+    ctl, lib, step = setup
+    lab = LabWalkingController(ctl, lib)
+    q, v = random_states(mj_model, 1, seed=12, spread=0.1)[0]
+    params = Params.default(nominal)
+    cmd = jnp.asarray([0.3, -0.1], jnp.float32)
+    lobs = LabObs(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32), jnp.asarray(0.07, jnp.float32), cmd)
+    cs = lab.init(params, lobs)
+    u_lab, _, linfo = jax.jit(lab.step)(params, cs, lobs)
+    u, _, info = step(params.replace(command=cmd), cs, _obs(q, v, 0.07), lib)
+    np.testing.assert_allclose(np.asarray(u_lab), np.asarray(u), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(linfo.tracking_error), np.asarray(info.y), atol=1e-6)
+    assert float(linfo.phase) == pytest.approx(float(info.tau))

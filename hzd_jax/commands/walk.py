@@ -30,6 +30,9 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     import mujoco
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
+    if not jax.config.jax_compilation_cache_dir:  # persistent compile cache (the controller takes ~1 min to compile)
+        jax.config.update("jax_compilation_cache_dir", str(Path(__file__).resolve().parents[2] / ".jax_cache"))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     from ..control.controller import Obs, Params, WalkingController
     from ..control.gaits import load_gaits, nearest_x0
     from ..control.metrics import summarize

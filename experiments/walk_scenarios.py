@@ -1,0 +1,123 @@
+"""The issue's walking scenarios in MuJoCo C (controller jitted once, reused for every run).
+
+    python -m experiments.walk_scenarios [--library PATH | --gaits DIR] [--seconds 20] [--out FILE] [--plots DIR]
+
+For each scenario (command or schedule) the gait is the library (or, without a library,
+the single gait file nearest to the command), the start is that gait's initial state,
+and two parameter sets run: the paper's (defaults) and the variant that the diagnosis
+found to last longest (swing foot pitch gains 200/8, touch-down accepted after tau 0.75).
+Results (the `hzd walk` summary per run) go to a JSON file, written atomically after each run
+(a rerun skips finished runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+os.environ.setdefault(
+    "XLA_FLAGS",
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
+)
+
+SCENARIOS = {
+    "in_place": [(0.0, 0.0, 0.0)],
+    "forward_0.5": [(0.0, 0.5, 0.0)],
+    "forward_1.0": [(0.0, 1.0, 0.0)],
+    "backward_-0.5": [(0.0, -0.5, 0.0)],
+    "lateral_+0.3": [(0.0, 0.0, 0.3)],
+    "lateral_-0.3": [(0.0, 0.0, -0.3)],
+    "diagonal": [(0.0, 0.5, 0.3)],
+    "joystick": [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)],
+}
+
+
+def main(argv=None):
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    import numpy as np
+
+    jax.config.update("jax_cpu_enable_async_dispatch", False)
+    from hzd_jax.control.controller import Obs, Params, WalkingController
+    from hzd_jax.control.gaits import load_gaits, nearest_x0
+    from hzd_jax.control.metrics import summarize
+    from hzd_jax.control.nominal import NominalModel
+    from hzd_jax.control.rollout import Schedule, rollout_mujoco
+    from hzd_jax.gaitlib.record import atomic_savez  # noqa: F401  (atomic JSON below)
+    from hzd_jax.model import assets
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--library")
+    ap.add_argument("--gaits", default="gaits/single")
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--out", default="experiments/results/walk_scenarios.json")
+    ap.add_argument("--plots")
+    ap.add_argument("--only", help="scenario names separated by ','")
+    a = ap.parse_args(argv)
+    m = assets.load_model("flat")
+    mh = assets.file_hash()
+    if a.library:
+        sources = {"library": load_gaits(a.library, mh) + (a.library,)}
+    else:
+        files = sorted(Path(a.gaits).glob("*.npz"))
+        if not files:
+            raise FileNotFoundError(f"no gait files in {a.gaits}")
+        sources = {}
+        for f in files:
+            lib, x0 = load_gaits(f, mh)
+            sources[str(f)] = (lib, x0, str(f))
+    nm = NominalModel.from_mjmodel(m)
+    ctl = WalkingController(nm, 0.4)
+    base = Params.default(nm)
+    f32 = jnp.float32
+    variants = {
+        "paper": base,
+        "foot_pitch_200_8_tau075": base.replace(kp=base.kp.at[8].set(200.0), kd=base.kd.at[8].set(8.0),
+                                                impact_tau_min=jnp.asarray(0.75, f32)),
+    }
+    step = jax.jit(ctl.step)
+    out = Path(a.out)
+    results = json.loads(out.read_text()) if out.exists() else {}
+    names = a.only.split(",") if a.only else list(SCENARIOS)
+    for name in names:
+        segs = SCENARIOS[name]
+        sched = Schedule(jnp.asarray([s[0] for s in segs], f32), jnp.asarray([[s[1], s[2]] for s in segs], f32))
+        v0 = np.asarray(segs[0][1:], float)
+        # the gait source: the library, or the single gait nearest to the first command
+        key = min(sources, key=lambda k: np.hypot(sources[k][0].vx_axis[0] - v0[0], sources[k][0].vy_axis[0] - v0[1])) \
+            if not a.library else "library"
+        lib, x0s, src = sources[key]
+        for vname, p in variants.items():
+            rid = f"{name}/{vname}"
+            if rid in results:
+                continue
+            d = mujoco.MjData(m)
+            x0 = nearest_x0(lib, x0s, *v0)
+            d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
+            mujoco.mj_forward(m, d)
+            p = p.replace(command=jnp.asarray(v0, f32))
+            obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
+            v_last = np.clip(v0, [lib.vx_axis[0], lib.vy_axis[0]], [lib.vx_axis[-1], lib.vy_axis[-1]])
+            cs = ctl.init(p, obs0, v_last=v_last)
+            rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)), step_fn=step)
+            s = summarize(rec, ctl.control_dt, a.seconds)
+            s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco")
+            results[rid] = s
+            print(f"{rid}: walked {s['seconds_walked']:.2f} s ({s['n_steps']} steps), gait {Path(src).name}, "
+                  f"velocity error {s['velocity_error']:.3f}", flush=True)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = out.with_suffix(".json.part")
+            tmp.write_text(json.dumps(results, indent=1, default=float))
+            tmp.replace(out)
+            if a.plots:
+                from hzd_jax.control.plots import walk_plots
+
+                walk_plots(rec, ctl, Path(a.plots) / rid.replace("/", "_"))
+    return results
+
+
+if __name__ == "__main__":
+    main()
