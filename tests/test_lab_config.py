@@ -68,6 +68,13 @@ def test_formats_agree(tmp_path):
         load_config(_write(tmp_path, "x", "a.ini"))
 
 
+def test_unparsable_file_one_line(tmp_path):
+    p = _write(tmp_path, "grid: {push.force: [0, 1\nseed: 3\n")
+    with pytest.raises(ConfigError) as e:
+        load_config(p)
+    assert str(p) in str(e.value) and "could not be parsed" in str(e.value) and "\n" not in str(e.value)
+
+
 def test_cli_bad_config_one_line(tmp_path, capsys):
     from hzd_jax.cli import main
 

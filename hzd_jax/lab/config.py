@@ -265,7 +265,7 @@ def _read(path: Path) -> dict:
     except ConfigError:
         raise
     except Exception as e:  # parser errors of any of the three formats
-        raise ConfigError(f"{path}: could not be parsed: {e}") from e
+        raise ConfigError(f"{path}: could not be parsed: {' '.join(str(e).split())}") from e
     if data is None:
         data = {}
     if not isinstance(data, dict):

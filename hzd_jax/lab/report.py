@@ -159,13 +159,17 @@ def fig_velocity(traj: dict, dt: float, path: Path, fail_times: dict | None = No
     return _save(fig, path)
 
 
-def fig_phase(traj: dict, path: Path) -> Path:
+def fig_phase(traj: dict, path: Path, dt: float = 0.02, fail_times: dict | None = None) -> Path:
+    """Left knee and hip pitch (q, qdot) of the chosen rollouts, up to their failure."""
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.8))
     for ax, j in zip(axs, ("knee", "hip_pitch")):
         qi, vi = spec.qpos_index("left", j), spec.qvel_index("left", j)
         for w, tr in traj.items():
-            ax.plot(tr["qpos"][:, qi], tr["qvel"][:, vi], color=COLORS[w], lw=1, label=w)
+            ft = (fail_times or {}).get(w, np.nan)
+            n = len(tr["qpos"]) if not np.isfinite(ft) else max(1, int(ft / dt))
+            ax.plot(tr["qpos"][:n, qi], tr["qvel"][:n, vi], color=COLORS[w], lw=1,
+                    label=w + ("" if n == len(tr["qpos"]) else f" (to failure at {ft:.2f} s)"))
         ax.set_xlabel(f"left {j} [rad]")
         ax.set_ylabel(f"left {j} velocity [rad/s]")
         ax.grid(alpha=0.3)
@@ -260,7 +264,8 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
         fails = {w: float(t["fail_time"][rid[int(tr["rollout"])]]) for w, tr in traj.items()}
         figs.append((fig_velocity(traj, dt, out / "velocity_tracking.png", fails),
                      "velocity and output tracking (Fig. 7-like)"))
-        figs.append((fig_phase(traj, out / "phase_portraits.png"), "phase portraits of the left knee and hip pitch (Fig. 6-like)"))
+        figs.append((fig_phase(traj, out / "phase_portraits.png", dt, fails),
+                     "phase portraits of the left knee and hip pitch up to failure (Fig. 6-like)"))
     from ..model import assets
 
     m = assets.load_model("flat")
