@@ -208,7 +208,8 @@ class SweepConfig(_Strict):
     name: label of the run.
     seed: the one seed of every random draw (parameters, sensor noise, joystick schedules).
     duration: simulated time per rollout [s].
-    chunk_size: rollouts per batched call (vmap width); a device-memory knob, results do not depend on it.
+    chunk_size: rollouts per batched call (vmap width); a device-memory knob (the random draws do not
+        depend on it; float rounding of a different batch width may).
     record_hz: rate of the stored trajectories of chosen rollouts [Hz] (divides 1000).
     controller: which controller and its static settings.
     failure: failure thresholds.
