@@ -142,6 +142,8 @@ def load_model(terrain: Terrain | str = "flat"):
         q = np.zeros(4)
         mujoco.mju_axisAngle2Quat(q, np.array([0.0, 1.0, 0.0]), -terrain.slope)
         m.geom_quat[gid] = q
+    if terrain.kind in ("rough", "slope"):
+        mujoco.mj_setConst(m, mujoco.MjData(m))  # MuJoCo C reads the moved floor's derived constants
     return m
 
 
