@@ -5,7 +5,7 @@
 For each scenario (command or schedule) the gait is the library (or, without a library,
 the single gait file nearest to the command), the start is that gait's initial state,
 and two parameter sets run: the paper's (defaults) and the variant that the diagnosis
-found to last longest (swing foot pitch gains 200/8, touch-down accepted after tau 0.75).
+found to last longest (swing foot pitch gains K_p, K_d = 200, 8 instead of 25, 2).
 Results (the `hzd walk` summary per run) go to a JSON file, written atomically after each run
 (a rerun skips finished runs).
 """
@@ -75,8 +75,7 @@ def main(argv=None):
     f32 = jnp.float32
     variants = {
         "paper": base,
-        "foot_pitch_200_8_tau075": base.replace(kp=base.kp.at[8].set(200.0), kd=base.kd.at[8].set(8.0),
-                                                impact_tau_min=jnp.asarray(0.75, f32)),
+        "foot_pitch_200_8": base.replace(kp=base.kp.at[8].set(200.0), kd=base.kd.at[8].set(8.0)),
     }
     step = jax.jit(ctl.step)
     out = Path(a.out)

@@ -117,6 +117,7 @@ def test_step_machine_synthetic_impacts(mj_model, nominal, setup):
     ctl, lib, step = setup
     q = mj_model.key("stand").qpos
     v = np.zeros(mj_model.nv)
+    v[:2] = (0.3, -0.2)  # pelvis velocity [m/s]: the averaged quantity
     params = Params.default(nominal)
     cs = ctl.init(params, _obs(q, v, 0.0))
     # tau = 0.25 < impact_tau_min: no impact, the step's velocity samples accumulate
@@ -127,8 +128,8 @@ def test_step_machine_synthetic_impacts(mj_model, nominal, setup):
     _, cs3, info3 = step(params, cs2, _obs(q, v, 0.24), lib)
     assert bool(info3.impact) and bool(cs3.stance_right) and int(cs3.n_steps) == 1
     assert float(cs3.t_impact) == pytest.approx(0.24)
-    # v_bar_{k-1} is the mean of the current-step velocity over the finished step
-    np.testing.assert_allclose(np.asarray(cs3.v_last), (np.asarray(info1.v_tilde) + np.asarray(info2.v_tilde)) / 2, atol=1e-6)
+    # v_bar_{k-1} is the mean pelvis velocity over the finished step
+    np.testing.assert_allclose(np.asarray(cs3.v_last), (np.asarray(info1.v_a) + np.asarray(info2.v_a)) / 2, atol=1e-6)
     assert float(info3.tau) == 0.0
     # touch-down detection off (impact height -1 m): only the time fallback at tau >= 1
     p_off = params.replace(impact_height=jnp.asarray(-1.0, jnp.float32))
@@ -208,6 +209,7 @@ def test_batch_matches_unbatched_and_compiles_once(mj_model, nominal, setup):
     assert step._cache_size() == 1
 
 
+@pytest.mark.slow
 def test_lab_adapter_matches_controller(mj_model, nominal, setup):
     """The lab-interface wrapper gives the controller's torques with the lab Obs's command."""
     from hzd_jax.control.lab_adapter import LabWalkingController

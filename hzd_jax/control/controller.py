@@ -13,8 +13,12 @@ One control step:
  1. Step machine: phase tau = (t - t_impact) / T; an impact is declared when the
     swing sole comes within `impact_height` of the stance sole's height after
     tau >= `impact_tau_min` (mid-step), or at tau >= `tau_max` (time fallback).
-    At an impact the legs swap, t_impact = t, and the step average of the current
-    step velocity becomes v_bar_{k-1}, which selects the gait parameters
+    At an impact the legs swap, t_impact = t, and the step average of the pelvis
+    velocity v^a ("the average velocity of the previous step") becomes v_bar_{k-1}.
+    (The authors' released code averages v~ = v_bar + v^a - v* instead; that makes
+    v_bar an integrator of mean(v^a - v*), which drifts whenever a step ends early:
+    measured here, v_bar_y drifted to 0.5-0.7 m/s while the actual step velocity
+    stayed near 0.) v_bar_{k-1} selects the gait parameters
     (bilinear interpolation in the library) for the next step.
  2. Velocities in the stance-sole yaw frame (the library's frame): v^a the pelvis
     velocity, p^a the pelvis position relative to the stance sole; the current
@@ -153,8 +157,8 @@ class CtrlState:
 
     stance_right: () bool, the stance leg
     t_impact: () time of the last impact [s]
-    v_last: (2,) v_bar_{k-1}, average current-step velocity v~ of the previous step [m/s]
-    v_sum: (2,) sum of v~ over the current step [m/s]; n_samples: () its count
+    v_last: (2,) v_bar_{k-1}, average pelvis velocity v^a of the previous step [m/s]
+    v_sum: (2,) sum of v^a over the current step [m/s]; n_samples: () its count
     v_int: (2,) decayed integral of (v~ - v^d) [m]
     n_steps: () int32 impacts so far
     """
@@ -176,6 +180,7 @@ class Info:
     y, dy: (9,) output errors [rad or m], [/s]; ya, yd: (9,) actual and desired outputs
     u_ff, u: (10,) feedforward and total motor torque before saturation [N m]
     lam: (11,) constraint wrench of the feedforward [N, N m]
+    v_a: (2,) pelvis velocity in the stance-sole yaw frame [m/s]
     v_tilde, v_last, delta: (2,) current step velocity, previous step's average [m/s],
     foot-placement offset [m]; clamped: () bool, v_last outside the library grid
     """
@@ -190,6 +195,7 @@ class Info:
     u_ff: jax.Array
     u: jax.Array
     lam: jax.Array
+    v_a: jax.Array
     v_tilde: jax.Array
     v_last: jax.Array
     delta: jax.Array
@@ -309,10 +315,10 @@ class WalkingController:
         ctrl = jnp.clip(u, -lim, lim)
 
         new = CtrlState(stance_right=stance_right, t_impact=t_impact, v_last=v_last,
-                        v_sum=v_sum + v_tilde, n_samples=n_samples + 1.0, v_int=v_int,
+                        v_sum=v_sum + v_a, n_samples=n_samples + 1.0, v_int=v_int,
                         n_steps=state.n_steps + impact.astype(jnp.int32))
         info = Info(tau=tau, stance_right=stance_right, impact=impact, y=y, dy=dy, ya=kin.y, yd=yd,
-                    u_ff=u_ff, u=u, lam=lam, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
+                    u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
         return ctrl, new, info
 
     def manifold_output_jacobian(self, kin):
