@@ -1,0 +1,114 @@
+"""Closed-loop throughput of the walking controller (paper Sec. IV) in MJX vs physics alone.
+
+    python3 -m benchmarks.walking_throughput [--gait GAIT] [--batches 1024 4096 16384] [--seconds 0.25] [--out FILE]
+
+A batch of robots starts from the gait's initial state with per-robot commands (vx U(-0.1, 0.1)
+around the gait's speed) and runs `hzd_jax.control.rollout.make_mjx_rollout` (controller every
+2nd physics step: step machine, outputs, QR inverse dynamics, PD, regulators); physics alone is
+lax.scan of mjx.step with the gait's first nominal torques held, on the same batch, in the same
+process. Robot-steps per second count physics steps (2 kHz). Compile time is apart from run time
+(lower().compile(), then block_until_ready). Runs from the repository root without casadi.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+os.environ.setdefault(
+    "XLA_FLAGS",
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
+)
+
+
+def measure(gait: str, batch: int, seconds: float) -> dict:
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    import numpy as np
+    from mujoco import mjx
+
+    from hzd_jax.control.controller import Obs, Params, WalkingController
+    from hzd_jax.control.gaits import load_gaits, nearest_x0
+    from hzd_jax.control.nominal import NominalModel
+    from hzd_jax.control.rollout import Schedule, make_mjx_rollout
+    from hzd_jax.model import assets
+
+    m = assets.load_model("flat")
+    lib, x0s = load_gaits(gait, assets.file_hash())
+    nominal = NominalModel.from_mjmodel(m)
+    ctl = WalkingController(nominal, lib.step_time)
+    v0 = np.array([lib.vx_axis[0], lib.vy_axis[0]])
+    d = mujoco.MjData(m)
+    x0 = nearest_x0(lib, x0s, *v0)
+    d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
+    mujoco.mj_forward(m, d)
+    f32 = jnp.float32
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    key = jax.random.PRNGKey(0)
+    cmd = jnp.asarray(v0, f32) + jnp.stack([jax.random.uniform(key, (batch,), f32, -0.1, 0.1),  # U(-0.1, 0.1) m/s on vx
+                                            jnp.zeros(batch, f32)], axis=1)
+    p1 = Params.default(nominal, command=v0)
+    params = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), p1).replace(command=cmd)
+    obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
+    cs = jax.vmap(lambda p: ctl.init(p, obs0, stance_right=False, v_last=jnp.asarray(v0, f32)))(params)
+    dxb = jax.vmap(lambda _: dx)(jnp.arange(batch))
+    n_steps = int(round(seconds / ctl.control_dt))
+    n_sub = int(round(ctl.control_dt / m.opt.timestep))
+    sched = Schedule(jnp.zeros((batch, 1), f32), cmd[:, None, :])
+    run = jax.vmap(make_mjx_rollout(ctl, n_sub, n_steps, record_every=n_steps), in_axes=(None, 0, 0, 0, None, 0))
+    t0 = time.perf_counter()
+    comp = jax.jit(run).lower(mx, dxb, params, cs, lib, sched).compile()
+    t1 = time.perf_counter()
+    (dx_end, _, alive), _ = jax.block_until_ready(comp(mx, dxb, params, cs, lib, sched))
+    t2 = time.perf_counter()
+    u0 = jnp.asarray(lib.coefs["u"][0, 0, 0, :, 0], f32)
+
+    def physics(dx):
+        dx = dx.replace(ctrl=u0)
+        return jax.lax.scan(lambda d, _: (mjx.step(mx, d), None), dx, None, length=n_steps * n_sub)[0]
+
+    t3 = time.perf_counter()
+    pcomp = jax.jit(jax.vmap(physics)).lower(dxb).compile()
+    t4 = time.perf_counter()
+    jax.block_until_ready(pcomp(dxb))
+    t5 = time.perf_counter()
+    steps = batch * n_steps * n_sub
+    out = {"batch": batch, "physics_steps_per_robot": n_steps * n_sub,
+           "closed_loop_steps_per_s": steps / (t2 - t1), "physics_alone_steps_per_s": steps / (t5 - t4),
+           "closed_loop_compile_s": t1 - t0, "physics_compile_s": t4 - t3, "alive_at_end": float(np.mean(np.asarray(alive)))}
+    out["ratio_closed_loop_to_physics"] = out["closed_loop_steps_per_s"] / out["physics_alone_steps_per_s"]
+    try:
+        st = jax.devices()[0].memory_stats() or {}
+        out["device_peak_mb"] = st.get("peak_bytes_in_use", 0) / 2**20
+    except Exception:
+        pass
+    return out
+
+
+def main() -> None:
+    import jax
+
+    from benchmarks._common import environment, write
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--gait", default="gaits/single/gait_vx+0.50_vy+0.00.npz")
+    p.add_argument("--batches", type=int, nargs="+", default=None)
+    p.add_argument("--seconds", type=float, default=0.25)
+    p.add_argument("--out", default=None)
+    a = p.parse_args()
+    batches = a.batches or ([1024, 4096, 16384] if jax.default_backend() == "gpu" else [1, 16])
+    res = {"benchmark": "walking_throughput", "gait": a.gait, "env": environment(), "results": []}
+    for b in batches:
+        r = measure(a.gait, b, a.seconds)
+        res["results"].append(r)
+        print(r, flush=True)
+    out = a.out or f"benchmarks/results/walking_throughput_{jax.default_backend()}_{res['env']['date'][:10]}.json"
+    write(res, out)
+    print("wrote", out)
+
+
+if __name__ == "__main__":
+    main()
