@@ -38,6 +38,8 @@ def main(argv=None):
     ap.add_argument("gait")
     ap.add_argument("--vx", type=float, default=0.5)
     ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--foot-gains", type=float, nargs=2, metavar=("KP", "KD"),
+                    help="swing-foot-pitch gains instead of the paper's 25, 2")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     m = assets.load_model("flat")
@@ -46,6 +48,8 @@ def main(argv=None):
     ctl = WalkingController(nm, lib.step_time)
     f32 = jnp.float32
     p = Params.default(nm, command=(a.vx, 0.0))
+    if a.foot_gains:
+        p = p.replace(kp=p.kp.at[8].set(a.foot_gains[0]), kd=p.kd.at[8].set(a.foot_gains[1]))
     sched = Schedule.constant(a.vx, 0.0)
     x0 = nearest_x0(lib, x0s, a.vx, 0.0)
     n = int(round(a.seconds / ctl.control_dt))
@@ -72,7 +76,10 @@ def main(argv=None):
     diff = np.linalg.norm(rj.qpos[:k, :3] - rc.qpos[:k, :3], axis=1)
     res = {"mjx_compile_s": t1 - t0, "mjx_run_s": t2 - t1, "seconds": a.seconds,
            "mjx_seconds_walked": sj["seconds_walked"], "mujoco_seconds_walked": sc["seconds_walked"],
-           "pelvis_diff_m": {f"{t:.1f}s": float(diff[min(int(t / ctl.control_dt), k - 1)]) for t in (0.1, 0.2, 0.4, 0.8, 1.2, 1.6, 2.0) if t <= a.seconds},
+           "foot_gains": a.foot_gains, "vx": a.vx,
+           "mjx_summary": {k: v for k, v in sj.items() if k != "step_velocities"},
+           "mujoco_summary": {k: v for k, v in sc.items() if k != "step_velocities"},
+           "pelvis_diff_m": {f"{t:.1f}s": float(diff[min(int(t / ctl.control_dt), k - 1)]) for t in (0.1, 0.2, 0.4, 0.8, 1.2, 1.6, 2.0, 5.0, 10.0, 20.0) if t <= a.seconds},
            "impacts_mjx": [float(x) for x in rj.t[np.asarray(rj.info.impact, bool)][:8]],
            "impacts_mujoco": [float(x) for x in rc.t[np.asarray(rc.info.impact, bool)][:8]]}
     print(json.dumps(res, indent=1))

@@ -259,8 +259,14 @@ class WalkingController:
         k_now = select(state.stance_right, kr, kl)
         tau_now = (t - state.t_impact) / T
         height = k_now.foot_low_sw - k_now.foot_low_st  # lowest toe/heel point, swing minus stance
-        half = 0.5 * self.control_dt / T  # half a control period: robust to float32 rounding of the time
-        impact = ((tau_now >= params.impact_tau_min) & (height <= params.impact_height)) | (tau_now + half >= params.tau_max)
+        # Phase thresholds are moved half a control period earlier, so that phases on the control grid
+        # never sit at a threshold: there XLA may round the same comparison differently in different
+        # fusions (measured in MJX: the legs swapped without t_impact being reset, then swapped back
+        # 1 ms later). The barrier makes every consumer use one evaluation of `impact`.
+        half = 0.5 * self.control_dt / T
+        impact = (((tau_now + half >= params.impact_tau_min) & (height <= params.impact_height))
+                  | (tau_now + half >= params.tau_max))
+        impact = jax.lax.optimization_barrier(impact)
         v_avg = state.v_sum / jnp.maximum(state.n_samples, 1.0)
         stance_right = jnp.where(impact, ~state.stance_right, state.stance_right)
         t_impact = jnp.where(impact, t, state.t_impact)
