@@ -19,7 +19,7 @@ from hzd_jax.model import mirror, spec
 
 from .conftest import random_states
 
-GAIT = "gaits/single/gait_vx+0.00_vy+0.00.npz"
+GAITS = ["gaits/single/gait_vx+0.00_vy+0.00.npz", "gaits/single/gait_vx+0.00_vy+0.40.npz"]
 
 
 @pytest.fixture(scope="module")
@@ -27,11 +27,12 @@ def wm(twin):
     return WalkingModel(twin)
 
 
-@pytest.fixture(scope="module")
-def gait():
+@pytest.fixture(scope="module", params=GAITS, ids=["in_place", "lateral_0.4"])
+def gait(request):
+    """A symmetric (vy = 0, one domain + relabeling) and an asymmetric (two domains) solved gait."""
     from hzd_jax.model.assets import model_dir
 
-    return GaitRecord.load(model_dir().parent / GAIT)
+    return GaitRecord.load(model_dir().parent / request.param)
 
 
 def test_chart_roundtrip_and_rates(mj_model, wm):
@@ -89,6 +90,7 @@ def test_gait_satisfies_table_I(mj_model, gait):
     T = gait.t[0, -1]
     assert T == pytest.approx(0.4)
     lim = m.actuator_ctrlrange[:, 1]
+    widths = []
     for i, st in enumerate(spec.SIDES):
         sw = spec.other(st)
         q, v = gait.qpos[i], gait.qvel[i]
@@ -116,8 +118,13 @@ def test_gait_satisfies_table_I(mj_model, gait):
         assert z[(N - 1) // 2] >= 0.14 - 1e-6
         assert abs(z[-1]) < 1e-6
         assert -0.40 - 1e-6 <= vz <= -0.10 + 1e-6
-        assert 0.14 - 1e-6 <= width <= 0.35 + 1e-6
+        widths.append(width)
+        assert width >= 0.14 - 1e-6
         assert np.all(gait.alpha[i, 8] == 0.0)  # swing foot pitch = 0
+    # step width on the cycle's mean (hzd_jax/gait/README.md); for vy = 0 both impacts are equal
+    assert 0.14 - 1e-6 <= np.mean(widths) <= 0.35 + 1e-6
+    if gait.vy == 0:
+        assert widths[0] == pytest.approx(widths[1], abs=1e-3)
 
 
 def test_outputs_follow_the_bezier(twin, gait):
@@ -138,8 +145,8 @@ def test_gait_is_periodic_through_impact_and_relabeling(gait):
         shift = q_end[:2] - q_next[:2]
         np.testing.assert_allclose(q_next[2:], q_end[2:], atol=1e-6)
         assert np.linalg.norm(shift) > 0.1  # the step was taken (step width)
-    # and the two domains are mirror images (vy = 0)
-    np.testing.assert_allclose(gait.qpos[1] @ mirror.qpos_matrix().T, gait.qpos[0], atol=1e-9)
+    if gait.vy == 0:  # the two domains are mirror images
+        np.testing.assert_allclose(gait.qpos[1] @ mirror.qpos_matrix().T, gait.qpos[0], atol=1e-9)
 
 
 def test_ddq_regression_is_reported(gait):
