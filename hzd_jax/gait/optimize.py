@@ -98,7 +98,8 @@ def _parts_from_record(rec: GaitRecord, domains, N: int, wm) -> dict:
         qs = np.stack([q_from_qpos(rec.qpos[i, k]) for k in range(rec.qpos.shape[1])], 0)
         extra = rec.meta.get("solver_extra", {})
         out[d] = dict(q=rs(qs), v=rs(rec.qvel[i]), a=rs(rec.qacc[i]), u=rs(rec.ctrl[i]),
-                      lam=rs(np.asarray(extra.get("lam_nodes", np.zeros((2, len(t_old), 9))))[i]) if extra else np.zeros((9, N)),
+                      # the record stores forces in N, the NLP in units of LAM_SCALE N
+                      lam=rs(np.asarray(extra["lam_nodes"])[i]) / LAM_SCALE if "lam_nodes" in extra else np.zeros((9, N)),
                       alpha=rec.alpha[i], vplus=np.asarray(extra.get("vplus", np.zeros((2, 22))))[i] if extra else np.zeros(22),
                       Lam=np.asarray(extra.get("Lam", np.zeros((2, 9))))[i] if extra else np.zeros(9))
     return out
