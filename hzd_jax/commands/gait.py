@@ -11,7 +11,12 @@ def _explain(stats: dict, vx: float, vy: float) -> str:
         return (f"IPOPT found no gait at (vx, vy) = ({vx}, {vy}) m/s that satisfies the model and Table I "
                 f"(status {s}, constraint violation {stats['max_constraint_violation']:.2e}): the request is "
                 "probably beyond what the robot can do with 0.4 s steps.")
-    if s in ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded"):
+    if s in ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded") \
+            and stats["max_constraint_violation"] > 1e-3:
+        return (f"IPOPT found no feasible gait at (vx, vy) = ({vx}, {vy}) m/s within its limit (status {s}, "
+                f"constraint violation still {stats['max_constraint_violation']:.2e}): the request is probably "
+                "beyond what the robot can do with 0.4 s steps and Table I.")
+    if s in ("Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded"):
         return (f"IPOPT stopped before converging at (vx, vy) = ({vx}, {vy}) m/s (status {s}, constraint "
                 f"violation {stats['max_constraint_violation']:.2e}); try a warm start from a neighbouring gait.")
     return f"IPOPT did not converge at (vx, vy) = ({vx}, {vy}) m/s (status {s})."
