@@ -8,7 +8,6 @@ seconds, max_constraint_violation, regression_error_ddq, dynamics_residual_mujoc
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import os
 import time
@@ -18,7 +17,7 @@ import numpy as np
 
 from ..gaitlib import bezier
 from ..gaitlib.record import GaitRecord
-from ..model import assets, spec
+from ..model import assets
 from ..model.twin import Twin
 from ..model.tree import tree_from_mjmodel
 from .guess import initial_guess

@@ -46,19 +46,19 @@ class LegIndex:
         self.heel_site = tree.sites[f"{side}_heel_spring_end"]
 
 
-def _chain_pose(tree: Tree, ops, leg: LegIndex, upto: str, angles: dict, start: str):
-    """Pose (R, p) of body `upto` in the frame of body `start` (a parent in the same leg)."""
+def _chain_pose(tree: Tree, ops, leg: LegIndex, upto: str, angles: dict, start: str | None = None):
+    """Pose (R, p) of body `upto` in the frame of body `start` of the same leg (None: the pelvis)."""
+    stop = tree.parent[leg.body["hip_roll"]] if start is None else leg.body[start]
     path = []  # from start (exclusive) to upto, following parents
     b = leg.body[upto]
-    while b != leg.body[start]:
+    while b != stop:
         path.append(b)
         b = tree.parent[b]
     R = ops.const(np.eye(3))
     p = ops.const(np.zeros(3))
     inv = {v: k for k, v in leg.body.items()}
     for b in reversed(path):
-        j = inv[b]
-        Rrel = ops.const(tree.rot[b]) @ axis_angle_mat(ops, tree.axis[b], angles[j])
+        Rrel = ops.const(tree.rot[b]) @ axis_angle_mat(ops, tree.axis[b], angles[inv[b]])
         p = p + R @ ops.const(tree.pos[b])
         R = R @ Rrel
     return R, p
@@ -90,27 +90,9 @@ def leg_vector(tree: Tree, ops, qpos, leg: LegIndex):
     t = undeflected_tarsus(tree, ops, leg, knee)
     ang = {"hip_roll": zero, "hip_yaw": zero, "hip_pitch": qpos[leg.q["hip_pitch"]], "knee": knee,
            "shin": zero, "tarsus": t, "heel_spring": zero, "foot": zero}
-    # pelvis frame = parent of the hip roll body
-    R_hp, p_hp = _chain_pose_from_pelvis(tree, ops, leg, "hip_pitch", ang)
-    R_fp, p_fp = _chain_pose_from_pelvis(tree, ops, leg, "foot", ang)
+    R_hp, p_hp = _chain_pose(tree, ops, leg, "hip_pitch", ang)
+    R_fp, p_fp = _chain_pose(tree, ops, leg, "foot", ang)
     return p_hp - p_fp
-
-
-def _chain_pose_from_pelvis(tree: Tree, ops, leg: LegIndex, upto: str, angles: dict):
-    R = ops.const(np.eye(3))
-    p = ops.const(np.zeros(3))
-    path = []
-    b = leg.body[upto]
-    pelvis = tree.parent[leg.body["hip_roll"]]
-    while b != pelvis:
-        path.append(b)
-        b = tree.parent[b]
-    inv = {v: k for k, v in leg.body.items()}
-    for b in reversed(path):
-        Rrel = ops.const(tree.rot[b]) @ axis_angle_mat(ops, tree.axis[b], angles[inv[b]])
-        p = p + R @ ops.const(tree.pos[b])
-        R = R @ Rrel
-    return R, p
 
 
 def euler_roll_pitch(ops, R):
@@ -152,6 +134,6 @@ class Outputs:
 
     def _sole_rotation(self, ops, qpos, Rp, leg: LegIndex):
         ang = {j: qpos[leg.q[j]] for j in spec.LEG_JOINTS}
-        R, _ = _chain_pose_from_pelvis(self.tree, ops, leg, "foot", ang)
+        R, _ = _chain_pose(self.tree, ops, leg, "foot", ang)
         _, _, srot = self.tree.sites[f"{leg.side}_sole"]
         return Rp @ R @ ops.const(srot)
