@@ -7,6 +7,10 @@
 The lab's Obs carries the joystick command; here it becomes Params.command. The gait
 library is bound into the controller (constants under jit, not batched with params).
 ControlInfo.tracking_error is y = y^a - y^d (9,), ControlInfo.phase is tau.
+
+A rollout starts on the left stance leg at tau = 0 from the initial state of the library
+gait nearest to the first command (`spec.initial_state(command)`, the gait file's x0),
+with v_bar_{k-1} = the first command clipped to the library's box (as `hzd walk` does).
 """
 
 from __future__ import annotations
@@ -30,8 +34,11 @@ class LabWalkingController:
     output_names: tuple = mspec.OUTPUT_NAMES
 
     def init(self, params: Params, obs):
-        return self.walking.init(params, Obs(obs.qpos, obs.qvel, obs.time),
-                                 v_last=jnp.zeros(2, params.kp.dtype))
+        lib = self.library
+        lo = jnp.asarray([lib.vx_axis[0], lib.vy_axis[0]], params.kp.dtype)
+        hi = jnp.asarray([lib.vx_axis[-1], lib.vy_axis[-1]], params.kp.dtype)
+        v_last = jnp.clip(jnp.asarray(obs.command, params.kp.dtype), lo, hi)  # as `hzd walk --start gait`
+        return self.walking.init(params, Obs(obs.qpos, obs.qvel, obs.time), v_last=v_last)
 
     def step(self, params: Params, state, obs):
         from ..lab.controller import ControlInfo
@@ -49,15 +56,32 @@ def make_walking_spec(m, library_path, model_hash: str | None = None, dtype=jnp.
     """A lab ControllerSpec of the Sec. IV controller for nominal model m (mujoco.MjModel)."""
     from ..lab.controller import ControllerSpec
 
-    lib, _ = load_gaits(library_path, model_hash, dtype)
-    nm = NominalModel.from_mjmodel(m)
-    ctl = LabWalkingController(WalkingController(nm, lib.step_time), lib)
     import hashlib
     from pathlib import Path
 
-    digest = hashlib.sha256(Path(library_path).read_bytes()).hexdigest()
+    import numpy as np
+
+    from .gaits import nearest_x0
+
+    data = Path(library_path).read_bytes()  # hash what is loaded (files may be rewritten in place)
+    digest = hashlib.sha256(data).hexdigest()
+    lib, x0s = load_gaits(library_path, model_hash, dtype)
+    if hashlib.sha256(Path(library_path).read_bytes()).hexdigest() != digest:
+        raise ValueError(f"{library_path}: the file changed while it was read; try again")
+    nm = NominalModel.from_mjmodel(m)
+    ctl = LabWalkingController(WalkingController(nm, lib.step_time), lib)
+    nq = m.nq
+
+    def initial_state(command):
+        """(qpos (23,), qvel (22,)) of the library gait nearest to command (2,): its x0, left stance."""
+        x0 = nearest_x0(lib, x0s, float(command[0]), float(command[1]))
+        q = np.array(x0[:nq], float)
+        q[3:7] /= np.linalg.norm(q[3:7])
+        return q, np.array(x0[nq:], float)
+
     return ControllerSpec(controller=ctl, params=Params.default(nm, dtype=dtype), scale_gains=_scale,
-                          library_hash=digest, name="walking")
+                          library_hash=digest, name="walking", initial_state=initial_state,
+                          library_path=str(library_path))
 
 
 __all__ = ["LabWalkingController", "make_walking_spec"]

@@ -10,8 +10,9 @@ the key and what was expected, e.g.
 
     configs/x.yaml: key 'grid.plant.mass_scale[1]': expected a number in (0, 10], got -1.0
 
-The walking controller adds its own entry to the `controller` union (its `kind`,
-gains, library path); the standing PD hold is the controller that ships now.
+Two controllers: the standing PD hold (`controller.kind: stand`) and the walking
+controller of the paper's Sec. IV (`controller.kind: walking`: gait library path, output
+PD gains, foot-placement and acceleration-regulator gains).
 """
 
 from __future__ import annotations
@@ -133,8 +134,56 @@ class StandControllerConfig(_Strict):
               Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] | None = None
 
 
-#: The controller union; the walking controller adds its config class here (discriminated by `kind`).
-ControllerConfig = Annotated[Union[StandControllerConfig], Field(discriminator="kind")]
+_NonNeg = Annotated[float, Field(ge=0)]
+_Pair = Annotated[tuple[_NonNeg, ...], Field(min_length=2, max_length=2)]
+_Outputs = Annotated[tuple[_NonNeg, ...], Field(min_length=9, max_length=9)]
+
+#: Where a relative `controller.library` path is resolved: the repository (package) root.
+REPO_ROOT = Path(__file__).resolve().parents[2]
+#: The default gait library of the walking controller (relative to REPO_ROOT).
+DEFAULT_LIBRARY = "gaits/cassie_library.npz"
+
+
+class WalkingControllerConfig(_Strict):
+    """The walking controller of the paper's Sec. IV (hzd_jax.control.controller.WalkingController).
+
+    Defaults are those of `hzd_jax.control.controller.Params.default` (tests/test_lab_walking.py checks).
+
+    library: gait library .npz (`hzd gaits build`) or a single gait .npz (then a 1 x 1 library); a
+        relative path is relative to the repository / package root (not the working directory);
+        `hzd sweep --library PATH` overrides it. Its sha256 is stored with every result.
+    kp, kd: (9,) output PD gains of eq. 21 in hzd_jax.model.spec.OUTPUT_NAMES order, joint side
+        [N m per output unit], [N m s per output unit]; None = the paper's (PAPER_KP, PAPER_KD).
+        The sweep's gains.kp_scale / gains.kd_scale axes scale these.
+    fp_kp, fp_kd: (x, y) foot-placement gains K~p, K~d [s]; fp_limit: (x, y) bound on |Delta| [m].
+    acc_kp [1/s^2], acc_kv [1/s], acc_ki [1/s^2]: (x, y) floating-base acceleration regulator (Sec. IV-B);
+        acc_decay: decay of its integral per control step [-].
+    impact_height: swing-foot height above the stance foot that counts as touch-down [m];
+    impact_tau_min: earliest phase of a touch-down [-]; tau_max: phase at which a step ends anyway [-].
+    stance_foot_pd: the PD also drives the stance foot motor (default: passive stance foot).
+    foot_moment_cap: bound the stance foot torque by the foot-moment limit of eq. 4.
+    """
+
+    kind: Literal["walking"] = "walking"
+    library: str = Field(DEFAULT_LIBRARY, min_length=1)
+    kp: _Outputs | None = None
+    kd: _Outputs | None = None
+    fp_kp: _Pair = (0.10, 0.10)
+    fp_kd: _Pair = (0.05, 0.05)
+    fp_limit: _Pair = (0.3, 0.3)
+    acc_kp: _Pair = (1.25, 1.90)
+    acc_kv: _Pair = (0.80, 0.60)
+    acc_ki: _Pair = (1.90, 0.0)
+    acc_decay: float = Field(0.9995, ge=0, le=1)
+    impact_height: float = Field(0.01, ge=-0.1, le=0.2)
+    impact_tau_min: float = Field(0.5, ge=0, le=1)
+    tau_max: float = Field(1.0, gt=0, le=3)
+    stance_foot_pd: bool = False
+    foot_moment_cap: bool = True
+
+
+#: The controller union (discriminated by `kind`).
+ControllerConfig = Annotated[Union[StandControllerConfig, WalkingControllerConfig], Field(discriminator="kind")]
 
 
 class FailureConfig(_Strict):
@@ -356,11 +405,12 @@ def from_dict(data: dict, where: str = "<config>") -> SweepConfig:
     except pydantic.ValidationError as e:
         err = e.errors()[0]
         more = f" (and {e.error_count() - 1} more problems)" if e.error_count() > 1 else ""
-        loc = _loc(err["loc"])
+        where_loc = _untagged(err["loc"], data)
+        loc = _loc(where_loc)
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
-            parent = err["loc"][:-1]
+            parent = where_loc[:-1]
             model = _model_at(parent, data)
             if model is not None:
                 msg += f"; expected one of {sorted(model.model_fields)}"
@@ -369,6 +419,24 @@ def from_dict(data: dict, where: str = "<config>") -> SweepConfig:
         raise ConfigError(f"{where}: key '{loc}': {msg}{got_s}{more}") from None
     _semantic_checks(cfg, where)
     return cfg
+
+
+def _untagged(loc: tuple, data: dict) -> tuple:
+    """loc without the tags pydantic inserts for discriminated unions ('controller.walking.kp' ->
+    'controller.kp', 'random.axes.x.uniform.low' -> 'random.axes.x.low')."""
+    out, node = [], data
+    for p in loc:
+        if isinstance(node, dict) and isinstance(p, str) and p not in node \
+                and p in (node.get("kind", "stand" if out == ["controller"] else None), node.get("dist")):
+            continue  # a tag: stay at this node
+        out.append(p)
+        if isinstance(node, dict):
+            node = node.get(p)
+        elif isinstance(node, (list, tuple)) and isinstance(p, int) and 0 <= p < len(node):
+            node = node[p]
+        else:
+            node = None
+    return tuple(out)
 
 
 def _model_at(loc: tuple, data: dict):
@@ -391,7 +459,7 @@ def _model_at(loc: tuple, data: dict):
 
 
 def _controller_classes():
-    return [StandControllerConfig]
+    return [StandControllerConfig, WalkingControllerConfig]
 
 
 def load_config(path: str | Path) -> SweepConfig:
@@ -400,6 +468,34 @@ def load_config(path: str | Path) -> SweepConfig:
     if not path.exists():
         raise ConfigError(f"config file not found: {path}")
     return from_dict(_read(path), str(path))
+
+
+def resolve_library(path: str | Path) -> Path:
+    """The gait library file of a `controller.library` value: absolute as given; relative to the
+    repository root (REPO_ROOT), or for gaits/... the shipped gaits folder where the package is installed."""
+    p = Path(path).expanduser()
+    if p.is_absolute():
+        return p
+    cands = [REPO_ROOT / p]
+    if p.parts and p.parts[0] == "gaits":
+        from ..gaitlib.library import gaits_dir
+
+        cands.append(gaits_dir().joinpath(*p.parts[1:]))
+    return next((c for c in cands if c.exists()), cands[0])
+
+
+def with_library(cfg: SweepConfig, path: str | Path, where: str = "--library") -> SweepConfig:
+    """cfg with controller.library = path (a path given on the command line: relative to the working
+    directory; stored relative to REPO_ROOT when inside it). Only for the walking controller."""
+    if cfg.controller.kind != "walking":
+        raise ConfigError(f"{where}: a gait library applies to controller.kind 'walking'; "
+                          f"this config's controller is {cfg.controller.kind!r}")
+    p = Path(path).expanduser().resolve()
+    try:
+        value = str(p.relative_to(REPO_ROOT))
+    except ValueError:
+        value = str(p)
+    return cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"library": value})})
 
 
 def resolved(cfg: SweepConfig) -> dict:

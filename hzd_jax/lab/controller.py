@@ -12,8 +12,10 @@ that a sweep can batch it; `motor_ctrl` is the motor-side torque (nu,) [N m]
 the output tracking error and the gait phase. The lab never looks inside a
 controller beyond this.
 
-The walking controller (paper Sec. IV, hzd_jax/control/) plugs in by adding a
-factory to `CONTROLLERS` (and its config class to hzd_jax.lab.config).
+Two controllers are registered in `CONTROLLERS` (config `controller.kind`): "stand"
+(the joint PD hold, started from the standing keyframe) and "walking" (the paper's
+Sec. IV controller, hzd_jax/control/, through hzd_jax.control.lab_adapter; started
+from its gait's own initial state, chosen per robot from the first command).
 """
 
 from __future__ import annotations
@@ -92,6 +94,10 @@ class ControllerSpec:
     scale_gains: pure (params, kp_scale (), kd_scale ()) -> params, the sweep's gain axes.
     library_hash: sha256 of the gait library it reads (None if it reads none).
     name: label.
+    initial_state: (command (2,) [m/s]) -> (qpos (23,), qvel (22,)) NumPy, the robot's start on level
+        ground for the first command of its schedule (the lab raises it onto the terrain); None = the
+        'stand' keyframe at rest.
+    library_path: the gait library file it reads (None if it reads none).
     """
 
     controller: Controller
@@ -99,6 +105,8 @@ class ControllerSpec:
     scale_gains: Callable[[Any, jax.Array, jax.Array], Any]
     library_hash: str | None
     name: str
+    initial_state: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    library_path: str | None = None
 
 
 # ------------------------------------------------------------------ the standing PD hold
@@ -173,8 +181,36 @@ def make_stand(cfg, m, dtype=jnp.float32) -> ControllerSpec:
     return ControllerSpec(controller=ctrl, params=params, scale_gains=_scale_stand, library_hash=None, name="stand")
 
 
+# ------------------------------------------------------------------ the walking controller
+def walking_params(cfg, params):
+    """The walking controller's Params with a WalkingControllerConfig's gains and settings applied."""
+    from ..control.controller import PAPER_KD, PAPER_KP
+
+    dt = params.kp.dtype
+    a = lambda x: jnp.asarray(np.asarray(x, float), dt)  # noqa: E731
+    return params.replace(
+        kp=a(cfg.kp if cfg.kp is not None else PAPER_KP), kd=a(cfg.kd if cfg.kd is not None else PAPER_KD),
+        fp_kp=a(cfg.fp_kp), fp_kd=a(cfg.fp_kd), fp_limit=a(cfg.fp_limit),
+        acc_kp=a(cfg.acc_kp), acc_kv=a(cfg.acc_kv), acc_ki=a(cfg.acc_ki), acc_decay=a(cfg.acc_decay),
+        impact_height=a(cfg.impact_height), impact_tau_min=a(cfg.impact_tau_min), tau_max=a(cfg.tau_max),
+        stance_foot_pd=a(float(cfg.stance_foot_pd)), foot_moment_cap=a(float(cfg.foot_moment_cap)))
+
+
+def make_walking(cfg, m, dtype=jnp.float32) -> ControllerSpec:
+    """The Sec. IV walking controller for nominal model m from a WalkingControllerConfig: the gait
+    library `cfg.library` (checked against the robot model's hash), the config's gains, and the
+    gait's own initial state per robot (nearest library gait to the robot's first command)."""
+    from ..control.lab_adapter import make_walking_spec
+    from ..model import assets
+    from .config import resolve_library
+
+    path = resolve_library(cfg.library)
+    spec_ = make_walking_spec(m, path, model_hash=assets.file_hash(), dtype=dtype)
+    return dataclasses.replace(spec_, params=walking_params(cfg, spec_.params))
+
+
 #: controller kind (config `controller.kind`) -> factory(controller_config, nominal MjModel) -> ControllerSpec.
-CONTROLLERS: dict[str, Callable[..., ControllerSpec]] = {"stand": make_stand}
+CONTROLLERS: dict[str, Callable[..., ControllerSpec]] = {"stand": make_stand, "walking": make_walking}
 
 
 def make_controller(cfg, m) -> ControllerSpec:
