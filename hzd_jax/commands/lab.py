@@ -1,6 +1,6 @@
 """`hzd sweep`, `hzd report`, `hzd render`: the robustness lab from the command line.
 
-    hzd sweep CONFIG --out RUN_DIR [--resume] [--json]
+    hzd sweep CONFIG --out RUN_DIR [--resume] [--library PATH] [--json]
     hzd report RUN_DIR [--no-video] [--json]
     hzd render RUN_DIR [--which worst|median|best] [--json]
 
@@ -26,6 +26,10 @@ def _cmd_sweep(args) -> int:
     from ..lab.sweep import run_sweep
 
     cfg = load_config(args.config)
+    if args.library:
+        from ..lab.config import with_library
+
+        cfg = with_library(cfg, args.library, f"{args.config}: --library")
     s = run_sweep(cfg, args.out, resume=args.resume, progress=not args.no_progress, config_path=str(args.config))
     rate = s["rollouts_per_s"]
     human = (f"{cfg.name}: {s['rollouts']} rollouts, survival {s['survival_rate']:.1%}, causes {s['causes']}, "
@@ -63,6 +67,9 @@ def register(sub) -> None:
     a.add_argument("config", help="sweep config (.yaml, .toml or .json; see configs/)")
     a.add_argument("--out", required=True, help="run directory (results, trajectories, provenance)")
     a.add_argument("--resume", action="store_true", help="continue an interrupted run: skip finished chunks")
+    a.add_argument("--library", metavar="PATH",
+                   help="gait library or single gait .npz for the walking controller (overrides controller.library; "
+                        "relative to the working directory; recorded in RUN_DIR/config.json, so --resume needs it again)")
     a.add_argument("--no-progress", action="store_true", help="no progress bar")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_sweep)

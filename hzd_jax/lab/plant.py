@@ -183,18 +183,27 @@ def batched_model(m_nominal, fields: dict):
     return mx, in_axes
 
 
-def initial_qpos(m_nominal, samples: list[dict]) -> np.ndarray:
-    """(n, nq) start configurations: the 'stand' keyframe (settled at rest on level ground),
-    raised by the largest ground height under its toe and heel points (slopes)."""
+def initial_qpos(m_nominal, samples: list[dict], qpos: np.ndarray | None = None) -> np.ndarray:
+    """(n, nq) start configurations raised by the largest ground height under each robot's toe and
+    heel points (slopes, steps). qpos: (n, nq) configurations on level ground (e.g. a gait's initial
+    state); None = the 'stand' keyframe (settled at rest on level ground) for every robot."""
     import mujoco
 
     d = mujoco.MjData(m_nominal)
-    mujoco.mj_resetDataKeyframe(m_nominal, d, m_nominal.key("stand").id)
-    mujoco.mj_forward(m_nominal, d)
     ids = scene_ids(m_nominal)
-    pts = d.site_xpos[ids.toe_heel_sites]
-    out = np.repeat(d.qpos[None].copy(), len(samples), axis=0)
+    if qpos is None:
+        mujoco.mj_resetDataKeyframe(m_nominal, d, m_nominal.key("stand").id)
+        mujoco.mj_forward(m_nominal, d)
+        pts = [d.site_xpos[ids.toe_heel_sites].copy()] * len(samples)
+        out = np.repeat(d.qpos[None].copy(), len(samples), axis=0)
+    else:
+        out = np.array(qpos, float).reshape(len(samples), m_nominal.nq)
+        pts = []
+        for q in out:
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m_nominal, d)
+            pts.append(d.site_xpos[ids.toe_heel_sites].copy())
     for i, p in enumerate(samples):
-        g = ground_height(p["terrain.kind"], pts[:, 0], pts[:, 1], p)
+        g = ground_height(p["terrain.kind"], pts[i][:, 0], pts[i][:, 1], p)
         out[i, 2] += max(float(g.max()), 0.0)
     return out

@@ -171,7 +171,10 @@ def make_setup(m, ids: SceneIds, duration: float, record_hz: float, failure, max
 
 
 def make_rollout(m, setup: Setup, controller: Controller):
-    """A pure function (mx, dx0, robot: RobotInputs) -> (Metrics, Frame stacked or None). Not jitted."""
+    """A pure function (mx, dx0, robot: RobotInputs) -> (Metrics, Frame stacked or None). Not jitted.
+
+    dx0: mjx.Data whose qpos, qvel are the robot's start state (the physics recomputes everything
+    else at its first step; the rollout refreshes the kinematics for its initial metrics)."""
     from mujoco import mjx
 
     n_sub = int(round(CONTROL_DT / m.opt.timestep))
@@ -191,6 +194,9 @@ def make_rollout(m, setup: Setup, controller: Controller):
         return (hit & near[None]).any(axis=1)  # (2,)
 
     def run(mx, dx0, robot: RobotInputs):
+        # dx0's qpos/qvel are the start state (a keyframe or a gait's x0, raised onto the terrain);
+        # its positions (sites: the initial soles) are recomputed for that state and this robot's model
+        dx0 = mjx.kinematics(mx, dx0)
         obs0 = Obs(qpos=dx0.qpos, qvel=dx0.qvel, time=jnp.zeros((), f32), command=robot.commands[0])
         cstate0 = controller.init(robot.ctrl_params, obs0)
         s0 = jnp.concatenate([dx0.qpos, dx0.qvel])

@@ -5,7 +5,7 @@
 RUN_DIR layout:
 
     config.json          the resolved config (every default filled in)
-    run.json             code version, model hash, library hash, versions, device, timings
+    run.json             code version, model hash, library file and sha256, versions, device, timings
     manifest.json        chunk plan: chunk id -> scene group, rollout ids
     chunks/chunk_00012.parquet   one row per rollout of the chunk (written atomically, last)
     chunks/traj_00012.npz        trajectories of the chunk's candidates (worst, best, near-median)
@@ -14,8 +14,10 @@ RUN_DIR layout:
 
 A chunk is finished when its parquet file exists; `resume=True` skips finished
 chunks and runs the rest (the plan is a pure function of the config, so chunks
-and random draws are the same on every run). This module is the sweep's edge:
-it jits the batched rollout (one compiled function per scene group and chunk size).
+and random draws are the same on every run; a resume also needs the same gait
+library file, by sha256, which every row records in `library_hash`). This module
+is the sweep's edge: it jits the batched rollout (one compiled function per scene
+group and chunk size).
 """
 
 from __future__ import annotations
@@ -260,8 +262,10 @@ class _Group:
         ps = [sample_list[r] for r in rids]
         fields = plant.randomize(self.m, self.group, ps)
         mx, in_axes = plant.batched_model(self.m, fields)
-        q0 = jnp.asarray(plant.initial_qpos(self.m, ps), self.dx0.qpos.dtype)
-        dxb = jax.vmap(lambda q: self.dx0.replace(qpos=q))(q0)
+        commands = joystick(self.cfg, rids, ps)
+        q0, v0 = self.initial_states(ps, commands)
+        dt = self.dx0.qpos.dtype
+        dxb = jax.vmap(lambda q, v: self.dx0.replace(qpos=q, qvel=v))(jnp.asarray(q0, dt), jnp.asarray(v0, dt))
         n = len(ps)
         col = lambda k: np.array([p[k] for p in ps], np.float32)  # noqa: E731
         az = np.deg2rad(col("push.direction"))
@@ -272,12 +276,31 @@ class _Group:
         base = jax.random.PRNGKey(noise_seed)
         keys = jax.vmap(lambda r: jax.random.fold_in(base, r))(jnp.asarray(rids, jnp.uint32))
         robot = rollout.RobotInputs(
-            ctrl_params=cp, commands=jnp.asarray(joystick(self.cfg, rids, ps)),
+            ctrl_params=cp, commands=jnp.asarray(commands),
             push_force=jnp.asarray(force, jnp.float32), push_time=jnp.asarray(col("push.time")),
             push_phase=jnp.asarray(col("push.phase")), push_duration=jnp.asarray(col("push.duration")),
             qpos_noise=jnp.asarray(col("sensing.qpos_noise")), qvel_noise=jnp.asarray(col("sensing.qvel_noise")),
             delay=jnp.asarray(col("sensing.delay").astype(np.int32)), mass=jnp.asarray(mass), key=keys)
         return mx, in_axes, dxb, robot, mass
+
+    def initial_states(self, ps: list[dict], commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos (n, nq), qvel (n, nv)) start states: the controller's own (ControllerSpec.initial_state
+        of each robot's first command, e.g. a gait's x0) or the 'stand' keyframe at rest, raised onto
+        the robot's terrain."""
+        from . import plant
+
+        n = len(ps)
+        if self.ctl.initial_state is None:
+            return plant.initial_qpos(self.m, ps), np.zeros((n, self.m.nv))
+        cache: dict[tuple, tuple] = {}
+        qs, vs = [], []
+        for c in commands[:, 0]:
+            key = (float(c[0]), float(c[1]))
+            if key not in cache:
+                cache[key] = self.ctl.initial_state(np.asarray(key))
+            qs.append(cache[key][0])
+            vs.append(cache[key][1])
+        return plant.initial_qpos(self.m, ps, np.stack(qs)), np.stack(vs)
 
     def __call__(self, mx, in_axes, dxb, robot):
         jax = self._jax
@@ -314,7 +337,8 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
     met = {f.name: np.asarray(getattr(met, f.name))[:n_real] for f in dataclasses.fields(met)}
     cols = metrics_mod.finalize(met, cfg.duration, mass[:n_real])
     table = {"rollout": np.asarray(rids, np.int64), "chunk": np.full(n_real, chunk.id, np.int64),
-             "group": np.array([chunk.group] * n_real)}
+             "group": np.array([chunk.group] * n_real),
+             "library_hash": np.array([group.ctl.library_hash or ""] * n_real)}
     for k in PARAMS:
         v = [sample_list[r][k] for r in rids]
         table[k] = np.array(v) if PARAMS[k].choices else np.asarray(v, np.float64)
@@ -327,6 +351,22 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
         write_npz(_chunk_path(run_dir, chunk.id, "traj"), arrays)
     write_table(_chunk_path(run_dir, chunk.id, "table"), table)  # last: marks the chunk finished
     return table
+
+
+def library_of(cfg: SweepConfig) -> tuple[Path | None, str | None]:
+    """(gait library file, its sha256) of the config's controller; (None, None) if it reads none.
+    A missing file is a ConfigError naming the key 'controller.library'."""
+    if getattr(cfg.controller, "library", None) is None:
+        return None, None
+    import hashlib
+
+    from .config import ConfigError, resolve_library
+
+    path = resolve_library(cfg.controller.library)
+    if not path.is_file():
+        raise ConfigError(f"key 'controller.library': gait library file not found: {path} "
+                          "(a relative path is relative to the repository root; `hzd sweep --library PATH` overrides it)")
+    return path, hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _env() -> dict:
@@ -344,6 +384,10 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     run_dir = Path(run_dir)
     res_cfg = resolved(cfg)
     cfg_file = run_dir / "config.json"
+    try:
+        lib_path, lib_hash = library_of(cfg)
+    except ValueError as e:
+        raise type(e)(f"{config_path}: {e}" if config_path else str(e)) from None
     if run_dir.exists() and any(run_dir.iterdir()):
         if not resume:
             raise ValueError(f"run directory {run_dir} is not empty; pass --resume to continue it or choose another --out")
@@ -354,6 +398,11 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
             diff = sorted(k for k in set(old) | set(res_cfg) if old.get(k) != res_cfg.get(k))
             raise ValueError(f"{cfg_file}: the stored config differs from the given one in keys {diff}; "
                              "resume needs the same config")
+        run_file = run_dir / "run.json"
+        old_hash = json.loads(run_file.read_text()).get("library_hash") if run_file.exists() else None
+        if old_hash is not None and old_hash != lib_hash:
+            raise ValueError(f"{lib_path}: the gait library changed since this run started (sha256 {old_hash[:12]}... "
+                             f"then, {str(lib_hash)[:12]}... now); resume needs the same library file")
     (run_dir / "chunks").mkdir(parents=True, exist_ok=True)
     cache_dir = setup_jax()
     from ..model import assets
@@ -378,6 +427,10 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     for c in todo:
         if c.group not in groups:
             groups[c.group] = _Group(cfg, c.group)
+            if groups[c.group].ctl.library_hash != lib_hash:
+                raise ValueError(f"{lib_path}: the gait library changed while the sweep started "
+                                   f"(sha256 {str(lib_hash)[:12]}... at the start, "
+                                   f"{str(groups[c.group].ctl.library_hash)[:12]}... when loaded); run again")
         t0 = time.perf_counter()
         run_chunk(groups[c.group], c, sample_list, cfg, run_dir, noise_seed)
         dt = time.perf_counter() - t0
@@ -394,14 +447,19 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
         bar.close()
     # ---- gather
     parts = [read_table(_chunk_path(run_dir, c.id, "table")) for c in chunks]
+    for part in parts:  # chunks written before rows recorded the library (stand runs): none
+        part.setdefault("library_hash", np.array([""] * len(part["rollout"])))
     table = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     order = np.argsort(table["rollout"], kind="stable")
     table = {k: v[order] for k, v in table.items()}
+    stored = set(table["library_hash"].tolist()) if "library_hash" in table else {lib_hash or ""}
+    if stored != {lib_hash or ""}:
+        raise ValueError(f"{run_dir}: chunks were run with different gait libraries (sha256 {sorted(stored)}); "
+                           "rerun the sweep into a new directory")
     results = table_path(run_dir / "results")
     write_table(results, table)
     chosen = gather_trajectories(run_dir, chunks, table)
     n_ctrl = round(cfg.duration * 1000)
-    lib_hash = groups[next(iter(groups))].ctl.library_hash if groups else None
     seconds = time.perf_counter() - t_start
     survival = float(np.mean(table["survived"]))
     causes = {k: int(v) for k, v in zip(*np.unique(table["cause"], return_counts=True))}
@@ -418,6 +476,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     atomic_write_json(run_dir / "run.json", {
         "name": cfg.name, "config_file": config_path, "code_version": code_version(),
         "model_hash": assets.file_hash(), "library_hash": lib_hash, "controller": cfg.controller.kind,
+        "library_file": str(lib_path) if lib_path else None,
         "env": _env(), "compilation_cache": cache_dir,
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "sessions": prev.get("sessions", []) + [summary]})
