@@ -14,7 +14,7 @@ from hzd_jax.lab.config import ConfigError, load_config
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "smoke_stand.yaml"
 #: The sweep configs shipped in configs/ (other files there belong to other tools).
-SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml")
+SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml", "smoke_walk.yaml", "walk_robustness.yaml")
 
 
 def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:
@@ -47,7 +47,7 @@ def test_shipped_configs_load():
     ("grid: {command.vx: [0.0, 0.5]}\n", "'grid.command.vx'", "the 'stand' controller holds still"),
     ("fixed: {push.force: 10}\ngrid: {push.force: [1, 2]}\n", "'grid.push.force'", "also set in 'fixed.push.force'"),
     ("record_hz: 300\n", "'record_hz'", "divides 1000"),
-    ("controller: {kind: walking}\n", "'controller'", "kind"),
+    ("controller: {kind: running}\n", "'controller'", "kind"),
 ])
 def test_bad_config_names_file_key_expected(tmp_path, text, key, expected):
     p = _write(tmp_path, text)

@@ -58,6 +58,7 @@ def test_summary_and_table(run):
         assert col in t
     meta = json.loads((out / "run.json").read_text())
     assert meta["model_hash"] and meta["code_version"] and meta["controller"] == "stand"
+    assert meta["library_hash"] is None and list(t["library_hash"]) == [""] * 6  # the standing hold reads no library
     assert json.loads((out / "config.json").read_text()) == config.resolved(cfg)
     # stored trajectories: the worst and best rollouts of the whole table
     z = np.load(out / "trajectories.npz")
