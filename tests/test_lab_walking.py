@@ -34,6 +34,19 @@ def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:
     return p
 
 
+def _gait_model_mismatch() -> str | None:
+    """Why the gait file cannot drive the current robot model (None if it can): the lab refuses a gait
+    built for another model (e.g. while the model has changed and the gaits are being re-solved)."""
+    from hzd_jax.gaitlib.record import GaitRecord
+    from hzd_jax.model import assets
+
+    built = GaitRecord.load(REPO / GAIT).meta.get("model_hash")
+    now = assets.file_hash()
+    if built is not None and built != now:
+        return f"{GAIT} was built for model {built[:12]}..., the robot model is now {now[:12]}...: re-solve it"
+    return None
+
+
 def _walking(**kw) -> config.SweepConfig:
     return config.from_dict({"controller": {"kind": "walking", "library": GAIT}, **kw})
 
@@ -112,7 +125,7 @@ def test_library_paths_resolve_against_the_repository(tmp_path, monkeypatch):
         config.with_library(config.SweepConfig(), GAIT)
 
 
-def test_missing_library_stops_before_the_run(tmp_path, capsys):
+def test_missing_library_stops_before_the_run(tmp_path, capsys, monkeypatch):
     from hzd_jax.cli import main
 
     p = _write(tmp_path, "controller: {kind: walking, library: gaits/no_such_library.npz}\n")
@@ -121,19 +134,39 @@ def test_missing_library_stops_before_the_run(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(p) in err[0] and "'controller.library'" in err[0] and "not found" in err[0], err
     assert not out.exists()
+    # a gait built for another robot model: refused before anything is written
+    from hzd_jax.model import assets
+
+    p2 = _write(tmp_path, f"controller: {{kind: walking, library: {GAIT}}}\n", "d.yaml")
+    with monkeypatch.context() as mp:
+        mp.setattr(assets, "file_hash", lambda path=None: "f" * 64)
+        assert main(["sweep", str(p2), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(p2) in err[0] and "'controller.library'" in err[0] and "was built for model" in err[0], err
+    assert not out.exists()
     # the stand controller reads no library
     assert sweep.library_of(config.SweepConfig()) == (None, None)
     path, h = sweep.library_of(_walking())
     assert path == REPO / GAIT and h == hashlib.sha256((REPO / GAIT).read_bytes()).hexdigest()
 
 
+def test_gait_for_another_model_is_refused(mj_model, monkeypatch):
+    from hzd_jax.gaitlib.record import GaitFileError
+    from hzd_jax.lab.controller import make_walking
+    from hzd_jax.model import assets
+
+    monkeypatch.setattr(assets, "file_hash", lambda path=None: "f" * 64)
+    with pytest.raises(GaitFileError, match="was built for model"):
+        make_walking(_walking().controller, mj_model)
+
+
 def test_initial_states_are_the_gaits_x0(mj_model):
     """The walking spec starts each robot at its gait's x0 (left stance, tau = 0), raised onto the step
     where it stands on one; the standing controller keeps the keyframe at rest."""
     from hzd_jax.control.gaits import load_gaits
-    from hzd_jax.lab.controller import make_walking
+    from hzd_jax.control.lab_adapter import make_walking_spec
 
-    spec = make_walking(_walking().controller, mj_model)
+    spec = make_walking_spec(mj_model, REPO / GAIT)  # (the lab's make_walking also checks the model hash)
     assert spec.library_hash == hashlib.sha256((REPO / GAIT).read_bytes()).hexdigest()
     _, x0s = load_gaits(REPO / GAIT)
     q, v = spec.initial_state(np.array([0.3, -0.1]))
@@ -174,6 +207,10 @@ random:
 @pytest.fixture(scope="module")
 def walk_run(tmp_path_factory):
     from hzd_jax.cli import main
+
+    why = _gait_model_mismatch()
+    if why:
+        pytest.skip(why)
 
     root = tmp_path_factory.mktemp("walk")
     cfg_path = root / "walk_test.yaml"

@@ -353,9 +353,10 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
     return table
 
 
-def library_of(cfg: SweepConfig) -> tuple[Path | None, str | None]:
+def library_of(cfg: SweepConfig, check_model: bool = False) -> tuple[Path | None, str | None]:
     """(gait library file, its sha256) of the config's controller; (None, None) if it reads none.
-    A missing file is a ConfigError naming the key 'controller.library'."""
+    A missing file (or with check_model, one that does not load or was built for another robot
+    model) is a ConfigError naming the key 'controller.library'."""
     if getattr(cfg.controller, "library", None) is None:
         return None, None
     import hashlib
@@ -366,7 +367,16 @@ def library_of(cfg: SweepConfig) -> tuple[Path | None, str | None]:
     if not path.is_file():
         raise ConfigError(f"key 'controller.library': gait library file not found: {path} "
                           "(a relative path is relative to the repository root; `hzd sweep --library PATH` overrides it)")
-    return path, hashlib.sha256(path.read_bytes()).hexdigest()
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    if check_model:
+        from ..control.gaits import load_gaits
+        from ..model import assets
+
+        try:
+            load_gaits(path, assets.file_hash())
+        except ValueError as e:
+            raise ConfigError(f"key 'controller.library': {e}") from None
+    return path, digest
 
 
 def _env() -> dict:
@@ -385,7 +395,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     res_cfg = resolved(cfg)
     cfg_file = run_dir / "config.json"
     try:
-        lib_path, lib_hash = library_of(cfg)
+        lib_path, lib_hash = library_of(cfg, check_model=True)  # before anything is written
     except ValueError as e:
         raise type(e)(f"{config_path}: {e}" if config_path else str(e)) from None
     if run_dir.exists() and any(run_dir.iterdir()):
