@@ -394,6 +394,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     run_dir = Path(run_dir)
     res_cfg = resolved(cfg)
     cfg_file = run_dir / "config.json"
+    cache_dir = setup_jax()  # before the library check below first uses JAX
     try:
         lib_path, lib_hash = library_of(cfg, check_model=True)  # before anything is written
     except ValueError as e:
@@ -414,7 +415,6 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
             raise ValueError(f"{lib_path}: the gait library changed since this run started (sha256 {old_hash[:12]}... "
                              f"then, {str(lib_hash)[:12]}... now); resume needs the same library file")
     (run_dir / "chunks").mkdir(parents=True, exist_ok=True)
-    cache_dir = setup_jax()
     from ..model import assets
 
     sample_list = samples(cfg)
@@ -439,8 +439,8 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
             groups[c.group] = _Group(cfg, c.group)
             if groups[c.group].ctl.library_hash != lib_hash:
                 raise ValueError(f"{lib_path}: the gait library changed while the sweep started "
-                                   f"(sha256 {str(lib_hash)[:12]}... at the start, "
-                                   f"{str(groups[c.group].ctl.library_hash)[:12]}... when loaded); run again")
+                                 f"(sha256 {str(lib_hash)[:12]}... at the start, "
+                                 f"{str(groups[c.group].ctl.library_hash)[:12]}... when loaded); run again")
         t0 = time.perf_counter()
         run_chunk(groups[c.group], c, sample_list, cfg, run_dir, noise_seed)
         dt = time.perf_counter() - t0
