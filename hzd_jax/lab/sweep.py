@@ -146,7 +146,13 @@ def code_version() -> str:
 
 
 def setup_jax() -> str:
-    """XLA CPU settings of PITFALLS.md and JAX's persistent compilation cache; returns the cache dir."""
+    """XLA CPU settings of PITFALLS.md, fp32 matmuls at full precision (unless JAX_DEFAULT_MATMUL_PRECISION
+    says otherwise) and JAX's persistent compilation cache; returns the cache dir.
+
+    Full precision: on H100/H200, JAX's default runs fp32 matmuls as TF32. Measured on an H200
+    (experiments/results/gpu_walk_check_h200.json, smoke_walk, 36 robots): with TF32, 17 of 36
+    fail times differed from the CPU run by more than 1 ms (up to 24 ms) and 3 step counts
+    differed; at 'highest', 4 (up to 12 ms) and none, at the same throughput."""
     os.environ.setdefault(
         "XLA_FLAGS",
         "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
@@ -154,6 +160,8 @@ def setup_jax() -> str:
     import jax
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
+    if not os.environ.get("JAX_DEFAULT_MATMUL_PRECISION"):
+        jax.config.update("jax_default_matmul_precision", "highest")
     cache = os.environ.get("HZD_JAX_CACHE") or str(Path(__file__).resolve().parents[2] / ".jax_cache")
     try:
         Path(cache).mkdir(parents=True, exist_ok=True)
