@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+# set, so that hzd_jax.lab.sweep.setup_jax leaves the precision to this program (it sets 'highest' otherwise)
+os.environ.setdefault("JAX_DEFAULT_MATMUL_PRECISION", "default")
 
 
 def main(argv=None):
