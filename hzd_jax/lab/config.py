@@ -161,7 +161,8 @@ class WalkingControllerConfig(_Strict):
     impact_height: swing-foot height above the stance foot that counts as touch-down [m];
     impact_tau_min: earliest phase of a touch-down [-]; tau_max: phase at which a step ends anyway [-].
     stance_foot_pd: the PD also drives the stance foot motor (default: passive stance foot).
-    foot_moment_cap: bound the stance foot torque by the foot-moment limit of eq. 4.
+    foot_moment_cap: the stance foot torque is bounded by this fraction of the foot-moment limit of
+        eq. 4, (l/2) lambda_z (1 = as printed, 0 = no bound).
     """
 
     kind: Literal["walking"] = "walking"
@@ -179,7 +180,7 @@ class WalkingControllerConfig(_Strict):
     impact_tau_min: float = Field(0.5, ge=0, le=1)
     tau_max: float = Field(1.0, gt=0, le=3)
     stance_foot_pd: bool = False
-    foot_moment_cap: bool = True
+    foot_moment_cap: float = Field(1.0, ge=0, le=1)
 
 
 #: The controller union (discriminated by `kind`).
