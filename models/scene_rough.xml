@@ -15,7 +15,7 @@
   </asset>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="hfield" hfield="terrain" material="grid" contype="0" conaffinity="1" condim="3" friction="1 0.005 0.0001"/>
+    <geom name="floor" type="hfield" hfield="terrain" material="grid" contype="0" conaffinity="1" condim="3" friction="1 0.005 0.0001" solref="0.005 1"/>
     <camera name="side" pos="0 -3.2 1.0" xyaxes="1 0 0 0 0.3 1" mode="trackcom"/>
   </worldbody>
 </mujoco>

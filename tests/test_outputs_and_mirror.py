@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import jax
 import mujoco
@@ -12,7 +11,7 @@ from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
 from hzd_jax.model import mirror, spec
-from hzd_jax.model.tree import NumpyOps, Tree, bias_force, mass_matrix_numpy
+from hzd_jax.model.tree import NumpyOps, bias_force, mass_matrix_numpy
 
 from .conftest import random_states
 
@@ -121,26 +120,13 @@ def test_mirrored_state_mirrors_kinematics_and_outputs(mj_model, twin, states):
             np.testing.assert_allclose(ym, mirror.OUTPUT_SIGN * y, atol=1e-9)
 
 
-def _symmetrized(tree: Tree) -> Tree:
-    """The tree with the pelvis's small asymmetry removed (URDF: CoM y 0.346 mm, ixy, iyz != 0)."""
-    com, inertia = tree.com.copy(), tree.inertia.copy()
-    pelvis = 1
-    com[pelvis, 1] = 0.0
-    inertia[pelvis, 0, 1] = inertia[pelvis, 1, 0] = inertia[pelvis, 1, 2] = inertia[pelvis, 2, 1] = 0.0
-    return dataclasses.replace(tree, com=com, inertia=inertia)
-
-
 def test_mirrored_state_mirrors_dynamics(mj_model, tree, states):
-    """D(Rq) = Rv D(q) Rv and H(Rq, Rv v) = Rv H(q, v): exactly for a symmetric pelvis, and to the
-    URDF's own asymmetry (< 1 %) for the real one."""
+    """D(Rq) = Rv D(q) Rv and H(Rq, Rv v) = Rv H(q, v) exactly: the model's pelvis is symmetrised
+    (build.symmetric_pelvis) and the legs are mirror images."""
     Rq, Rv = mirror.qpos_matrix(), mirror.qvel_matrix()
-    sym = _symmetrized(tree)
+    assert abs(mj_model.body_ipos[1, 1]) < 1e-15
     for q, v in states[:10]:
-        for t, tol in ((sym, 1e-10), (tree, 1e-2)):
-            D, Dm = mass_matrix_numpy(t, q), mass_matrix_numpy(t, Rq @ q)
-            H, Hm = bias_force(t, NumpyOps, q, v), bias_force(t, NumpyOps, Rq @ q, Rv @ v)
-            assert np.abs(Dm - Rv @ D @ Rv).max() <= tol * np.abs(D).max()
-            assert np.abs(Hm - Rv @ H).max() <= tol * np.abs(H).max()
-    # the asymmetry is real: the unsymmetrized pelvis does not mirror exactly
-    q, v = states[0]
-    assert np.abs(mass_matrix_numpy(tree, Rq @ q) - Rv @ mass_matrix_numpy(tree, q) @ Rv).max() > 1e-8
+        D, Dm = mass_matrix_numpy(tree, q), mass_matrix_numpy(tree, Rq @ q)
+        H, Hm = bias_force(tree, NumpyOps, q, v), bias_force(tree, NumpyOps, Rq @ q, Rv @ v)
+        assert np.abs(Dm - Rv @ D @ Rv).max() <= 1e-10 * np.abs(D).max()
+        assert np.abs(Hm - Rv @ H).max() <= 1e-10 * np.abs(H).max()

@@ -77,6 +77,11 @@ LS_ITERATIONS = 8
 EQ_SOLREF = (2 * TIMESTEP, 1.0)
 EQ_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 FRICTION = 1.0
+#: foot-ground contact softness: time constant 10 x timestep. MuJoCo's default (0.02 s) let the
+#: stance foot sink 4-8 mm under walking loads (measured), which the rigid-contact gait plans do
+#: not have; 0.005 s cuts that by (0.02 / 0.005)^2 = 16x. The floor geoms of models/scene_*.xml
+#: carry the same value (MuJoCo mixes the pair's solref).
+CONTACT_SOLREF = (10 * TIMESTEP, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,6 +201,19 @@ def mat_to_quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
+def symmetric_pelvis(ln) -> tuple[tuple, tuple]:
+    """The pelvis inertial made mirror-symmetric about its x-z plane: CoM y = 0, Ixy = Iyz = 0.
+
+    The URDF's pelvis has CoM y = 0.346 mm and Ixy = 1.69e-4, Iyz = 5.16e-4 kg m^2 (the legs are
+    exact mirror images). The gait library relies on the left/right relabeling (vy = 0 gaits solve
+    one domain, vy < 0 gaits are mirror images of vy > 0 ones); with the asymmetric pelvis the
+    mirrored domain missed MuJoCo's inverse dynamics by up to 1.5e-3 of the hip-pitch limit (0.3 N
+    on the base's vertical row, measured on the (0, 0) gait), beyond the 1e-3 the issue asks.
+    """
+    ixx, iyy, izz, _ixy, ixz, _iyz = ln.inertia
+    return (ln.com[0], 0.0, ln.com[2]), (ixx, iyy, izz, 0.0, ixz, 0.0)
+
+
 def build_xml(urdf_path: Path, keyframe_qpos: np.ndarray | None = None,
               keyframe_ctrl: np.ndarray | None = None, polycoef: dict | None = None) -> str:
     """MJCF text of the robot (no scene)."""
@@ -223,7 +241,8 @@ def build_xml(urdf_path: Path, keyframe_qpos: np.ndarray | None = None,
     ET.SubElement(dcls, "site", group="4", size="0.005")
     dfoot = ET.SubElement(dcls, "default", {"class": "foot_contact"})
     ET.SubElement(dfoot, "geom", type="sphere", size=f"{CONTACT_RADIUS}", contype="1", conaffinity="0",
-                  condim="3", friction=f"{FRICTION} 0.005 0.0001", group="3", rgba="0.2 0.2 0.2 1")
+                  condim="3", friction=f"{FRICTION} 0.005 0.0001", solref=_fmt(CONTACT_SOLREF), group="3",
+                  rgba="0.2 0.2 0.2 1")
     ET.SubElement(default, "equality", solref=_fmt(EQ_SOLREF), solimp=_fmt(EQ_SOLIMP))
 
     world = ET.SubElement(mj, "worldbody")
@@ -238,7 +257,8 @@ def build_xml(urdf_path: Path, keyframe_qpos: np.ndarray | None = None,
             attrs["pos"] = _fmt(joint.xyz)
             attrs["quat"] = _fmt(rpy_to_quat(joint.rpy))
         b = ET.SubElement(parent_el, "body", attrs)
-        ET.SubElement(b, "inertial", pos=_fmt(ln.com), mass=f"{ln.mass:.12g}", fullinertia=_fmt(ln.inertia))
+        com, inertia = (symmetric_pelvis(ln) if joint is None else (ln.com, ln.inertia))
+        ET.SubElement(b, "inertial", pos=_fmt(com), mass=f"{ln.mass:.12g}", fullinertia=_fmt(inertia))
         if joint is None:
             ET.SubElement(b, "freejoint", name="floating_base")
             ET.SubElement(b, "geom", type="box", size="0.08 0.12 0.06", pos="0.05 0 0.03", mass="0")
@@ -396,7 +416,7 @@ def standing_equilibrium(m, knee: float = STAND_KNEE, hip_roll: float = STAND_HI
     return q, u  # u is already motor-side (B carries the gear ratios)
 
 
-def settle(m, qpos: np.ndarray, ctrl: np.ndarray, seconds: float = 4.0) -> np.ndarray:
+def settle(m, qpos: np.ndarray, ctrl: np.ndarray, seconds: float = 8.0) -> np.ndarray:
     """Simulate the held robot (MuJoCo C: ctrl + joint PD to qpos) until at rest; return its qpos.
 
     The equilibrium assumes rigid contacts and rods; this lets MuJoCo's soft
