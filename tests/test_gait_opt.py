@@ -136,15 +136,29 @@ def test_outputs_follow_the_bezier(twin, gait):
         np.testing.assert_allclose(ya, yd, atol=1e-6)
 
 
-def test_gait_is_periodic_through_impact_and_relabeling(gait):
-    """The right-stance domain starts where the left one ends (translated) and vice versa."""
-    for i in range(2):
+def test_gait_is_periodic_through_impact_and_relabeling(gait, mj_model):
+    """The right-stance domain starts where the left one ends (translated) and vice versa, except
+    that the relabeling puts the old stance leg's springs at rest (paper Sec. II-C) with its tarsus
+    re-solved so that its achilles rod stays closed; x0 is the physical state before that reset."""
+    d = mujoco.MjData(mj_model)
+    for i, old_stance in enumerate(spec.SIDES):
         j = 1 - i
         q_end = gait.qpos[i, -1]
         q_next = gait.qpos[j, 0]
         shift = q_end[:2] - q_next[:2]
-        np.testing.assert_allclose(q_next[2:], q_end[2:], atol=1e-6)
+        reset = [spec.qpos_index(old_stance, k) for k in ("shin", "heel_spring", "tarsus")]
+        keep = [k for k in range(2, spec.NQ) if k not in reset]
+        np.testing.assert_allclose(q_next[keep], q_end[keep], atol=1e-6)
+        np.testing.assert_allclose(q_next[reset[:2]], 0.0, atol=1e-9)
         assert np.linalg.norm(shift) > 0.1  # the step was taken (step width)
+        x0 = gait.x0[j, :spec.NQ]
+        np.testing.assert_allclose(x0[reset], q_end[reset], atol=1e-6)
+        np.testing.assert_allclose(x0[keep], q_next[keep], atol=1e-9)
+        np.testing.assert_allclose(gait.x0[j, spec.NQ:], gait.qvel[j, 0], atol=1e-12)
+    for qpos in gait.qpos.reshape(-1, spec.NQ):  # the rods stay closed (drift of the kept leg's rod)
+        d.qpos[:] = qpos
+        mujoco.mj_fwdPosition(mj_model, d)
+        assert np.abs(d.ten_length - spec.ACHILLES_LENGTH).max() < 3e-4
     if gait.vy == 0:  # the two domains are mirror images
         np.testing.assert_allclose(gait.qpos[1] @ mirror.qpos_matrix().T, gait.qpos[0], atol=1e-9)
 

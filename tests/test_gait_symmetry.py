@@ -24,7 +24,7 @@ def test_mirror_is_an_involution(gait):
 
 
 def test_mirrored_gait_is_dynamically_consistent(mj_model, gait):
-    """The mirror of a vy = 0 gait is that gait itself up to the pelvis asymmetry, and it meets MuJoCo."""
+    """The mirror of a vy = 0 gait is that gait itself, and it meets MuJoCo."""
     mg = mirror_record(gait)
     assert mg.vy == -gait.vy
     assert dynamics_residual_mujoco(mj_model, mg) < 1e-3

@@ -16,6 +16,7 @@ from scipy.optimize import least_squares
 from ..gaitlib import bezier
 from ..model import spec
 from .model import WalkingModel, q_from_qpos
+from .problem import reset_indices
 
 PELVIS_HEIGHT = 0.93
 STEP_WIDTH = 0.25
@@ -106,6 +107,10 @@ def initial_guess(wm: WalkingModel, m, domains, vx: float, vy: float, N: int, T:
         cols = [np.asarray(imp(Q[:, -1], V[:, -1], np.eye(22)[i], np.zeros(9))).ravel() - r0 for i in range(22)]
         cols += [np.asarray(imp(Q[:, -1], V[:, -1], np.zeros(22), np.eye(9)[i])).ravel() - r0 for i in range(9)]
         sol, *_ = np.linalg.lstsq(np.stack(cols, 1), -r0, rcond=None)
+        land = np.asarray(wm.sole(spec.other(st))[0](Q[:, -1])).ravel()
+        qpost = Q[:, -1].copy()
+        qpost[:2] -= land[:2]
+        qpost[list(reset_indices(st)[:2])] = 0.0
         out[d] = dict(q=Q, v=V, a=A, u=np.clip(U, -m.actuator_ctrlrange[:, 1:], m.actuator_ctrlrange[:, 1:]),
-                      lam=Lm, alpha=alpha, vplus=sol[:22], Lam=sol[22:])
+                      lam=Lm, alpha=alpha, vplus=sol[:22], Lam=sol[22:], qpost=qpost)
     return out

@@ -22,7 +22,7 @@ from ..model.twin import Twin
 from ..model.tree import tree_from_mjmodel
 from .guess import initial_guess
 from .model import WalkingModel
-from .problem import LAM_SCALE, ProblemOptions, build_problem
+from .problem import LAM_SCALE, NLP_VERSION, ProblemOptions, build_problem, reset_indices
 
 #: IPOPT settings (see benchmarks/gait_solve.py for the measurements behind them)
 IPOPT_DEFAULTS = {
@@ -76,7 +76,7 @@ def _solver(symmetric: bool, opts: ProblemOptions, ipopt_key: tuple):
 def _x0_from_parts(prob, parts: dict) -> np.ndarray:
     x0 = np.concatenate(prob.vars.x0)
     for d in range(len(prob.domains)):
-        for name in ("q", "v", "a", "u", "lam", "alpha", "vplus", "Lam"):
+        for name in ("q", "v", "a", "u", "lam", "alpha", "vplus", "Lam", "qpost"):
             prob.vars.set(x0, f"{name}{d}", parts[d][name])
     return x0
 
@@ -96,11 +96,15 @@ def _parts_from_record(rec: GaitRecord, domains, N: int, wm) -> dict:
 
         qs = np.stack([q_from_qpos(rec.qpos[i, k]) for k in range(rec.qpos.shape[1])], 0)
         extra = rec.meta.get("solver_extra", {})
+        # the configuration after this domain's impact = the next domain's first node (relabeled)
+        qpost = q_from_qpos(rec.qpos[1 - i, 0])
+        qpost[list(reset_indices(st)[:2])] = 0.0
         out[d] = dict(q=rs(qs), v=rs(rec.qvel[i]), a=rs(rec.qacc[i]), u=rs(rec.ctrl[i]),
                       # the record stores forces in N, the NLP in units of LAM_SCALE N
                       lam=rs(np.asarray(extra["lam_nodes"])[i]) / LAM_SCALE if "lam_nodes" in extra else np.zeros((9, N)),
                       alpha=rec.alpha[i], vplus=np.asarray(extra.get("vplus", np.zeros((2, 22))))[i] if extra else np.zeros(22),
-                      Lam=np.asarray(extra.get("Lam", np.zeros((2, 9))))[i] if extra else np.zeros(9))
+                      Lam=np.asarray(extra.get("Lam", np.zeros((2, 9))))[i] if extra else np.zeros(9),
+                      qpost=qpost)
     return out
 
 
@@ -118,7 +122,8 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
     duals = None
     if warm_start is not None:
         ex = warm_start.meta.get("solver_extra", {})
-        if ex.get("symmetric") == symmetric and "lam_x" in ex and ex.get("nodes") == popts.nodes:
+        if (ex.get("symmetric") == symmetric and "lam_x" in ex and ex.get("nodes") == popts.nodes
+                and ex.get("nlp_version") == NLP_VERSION):
             duals = (np.asarray(ex["x"]), np.asarray(ex["lam_x"]), np.asarray(ex["lam_g"]))
             ipopt.update(WARM_IPOPT)
     t0 = time.perf_counter()
@@ -157,10 +162,18 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
         "violation_by_group": viol,
     }
     rec = extract_record(prob, wm, m, x, stats, vx, vy)
-    rec.meta["solver_extra"].update(symmetric=symmetric, nodes=popts.nodes, x=x.tolist(),
+    rec.meta["solver_extra"].update(symmetric=symmetric, nodes=popts.nodes, nlp_version=NLP_VERSION, x=x.tolist(),
                                     lam_x=np.asarray(sol["lam_x"]).ravel().tolist(),
                                     lam_g=np.asarray(sol["lam_g"]).ravel().tolist())
     return rec
+
+
+def _pre_reset(wm, q_end: np.ndarray, qpost: np.ndarray, stance: str) -> np.ndarray:
+    """qpos (23,) of qpost with the reset coordinates (old stance springs, tarsus) as before the impact."""
+    q = np.asarray(qpost, float).copy()
+    idx = list(reset_indices(stance))
+    q[idx] = np.asarray(q_end, float)[idx]
+    return np.asarray(wm.fqpos(q)).ravel()
 
 
 def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float) -> GaitRecord:
@@ -180,9 +193,13 @@ def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float
             qvel=V.get(x, f"v{d}").T, qacc=V.get(x, f"a{d}").T, ctrl=V.get(x, f"u{d}").T,
             lam=(LAM_SCALE * V.get(x, f"lam{d}")).T, alpha=V.get(x, f"alpha{d}"),
             vplus=V.get(x, f"vplus{d}"), Lam=V.get(x, f"Lam{d}"),
+            # the physical configuration at the impact that ends this domain (before the relabeling
+            # puts the old stance springs at rest), translated to the new stance sole, as qpos
+            q_impact=_pre_reset(wm, Q[:, N - 1], V.get(x, f"qpost{d}"), st),
         )
     if "right" not in per:
         L = per["left"]
+        L["q_impact_next"] = L["q_impact"] @ Rq.T  # left stance ends; right stance begins mirrored
         lam_m = L["lam"].copy()
         # stance sole wrench (x, y, z, pitch, yaw) mirrors as (x, -y, z, pitch, -yaw); rods swap
         lam_m[:, 1] *= -1
@@ -190,7 +207,8 @@ def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float
         lam_m[:, [5, 6]] = L["lam"][:, [6, 5]]
         per["right"] = dict(qpos=L["qpos"] @ Rq.T, qvel=L["qvel"] @ Rv.T, qacc=L["qacc"] @ Rv.T,
                             ctrl=L["ctrl"] @ Ru.T, lam=lam_m,
-                            alpha=L["alpha"] * mirror.OUTPUT_SIGN[:, None], vplus=Rv @ L["vplus"], Lam=L["Lam"])
+                            alpha=L["alpha"] * mirror.OUTPUT_SIGN[:, None], vplus=Rv @ L["vplus"], Lam=L["Lam"],
+                            q_impact=L["q_impact_next"])
     order = ("left", "right")
     stack = lambda k: np.stack([per[s][k] for s in order], 0)  # noqa: E731
     qpos, qvel, qacc, ctrl, lam = (stack(k) for k in ("qpos", "qvel", "qacc", "ctrl", "lam"))
@@ -214,9 +232,14 @@ def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float
     stats["cost_eq15"] = float(sum(
         (w * (opts.c_u * ((ctrl[i] * gear) ** 2).sum(1) + (np.asarray(opts.c_phi) * phi[i] ** 2).sum(1))).sum()
         for i in range(2)))
+    # x0 of domain s: the physical state right after the impact that starts it: the configuration
+    # of that impact (the previous domain's end, springs of the new swing leg still deflected, so
+    # its foot is on the ground) with the post-impact velocity. Domain order is left, right, so the
+    # impact that starts domain s ends the other one.
+    x0_q = np.stack([per["right"]["q_impact"], per["left"]["q_impact"]], 0)
     rec = GaitRecord(
         vx=float(vx), vy=float(vy), alpha=stack("alpha"), ddq=ddq, p_xy=p_xy, v_xy=v_xy, u=u, lam=lam_c,
-        x0=np.concatenate([qpos[:, 0], qvel[:, 0]], axis=1), t=np.tile(tau * T, (2, 1)), qpos=qpos, qvel=qvel,
+        x0=np.concatenate([x0_q, qvel[:, 0]], axis=1), t=np.tile(tau * T, (2, 1)), qpos=qpos, qvel=qvel,
         qacc=qacc, ctrl=ctrl, wrench=wrench, stats=stats,
         meta={"model_hash": assets.file_hash(), "nodes": N, "step_time": T, "cost": {"c_u": opts.c_u, "c_phi": list(opts.c_phi)},
               "symmetric": len(prob.domains) == 1, "mu": opts.mu,

@@ -9,26 +9,34 @@ Constraints (per domain with stance s, swing w):
   collocation      q_{k+1} - q_k = h/2 (qdot_k + qdot_{k+1}),  v_{k+1} - v_k = h/2 (a_k + a_{k+1})
   dynamics         D a + H = B u + J^T lam                                 (eq. 1), every node
   holonomic        J a + Jdot v = 0 (stance sole 5, achilles 2, swing springs 2), every node;
-                   the achilles rods closed at the first node (eta = 0); the rest of the
+                   the swing leg's achilles rod closed at the first node (eta = 0); the rest of the
                    position/velocity level follows from the impact and the periodicity
   virtual          y^a(q_k) = y^d(alpha, tau_k) every node; dy^a = dy^d at the first node
                    (impact invariance, eq. 14, with the impact map below)
-  impact           swing sole on the ground (z = 0, yaw = 0) at the last node; plastic impact
+  impact           swing sole on the ground (z = 0, yaw = 0) at the last node; the relabeling puts
+                   the new swing leg's springs at rest (paper Sec. II-C, "the relabeling matrix
+                   accounts for the assumption that the spring on the swing leg is at its rest
+                   deflection"): q+ = q- translated, with that leg's shin and heel spring = 0 and its
+                   tarsus re-solved so the rod stays closed (variable qpost); plastic impact at q+
                    D (v+ - v-) = J'^T Lam, J' v+ = 0 with the next domain's constraints (eq. 8)
-  periodicity      next domain's first state = this domain's last (q translated so the new
-                   stance sole is at the origin; v+); for vy = 0 one domain and the mirror
+  periodicity      next domain's first state = (qpost, v+); for vy = 0 one domain and the mirror
                    relabeling R (eq. 7): first state = R(next first state)
   Table I          average step velocity = (vx, vy); pelvis height >= 0.80 m; mid-step swing
                    clearance >= 0.14 m; impact velocity in (-0.40, -0.10) m/s; step width in
                    (0.14, 0.35) m; swing foot pitch = 0 (alpha row = 0); friction cone mu = 0.6;
-                   foot moment |my| <= l/2 fz (eq. 4); fz >= 0; motor torque limits; joint limits;
-                   swing toe and heel above ground.
+                   foot moment |my| <= l/2 fz (eq. 4); yaw moment |mz| <= mu l/2 fz; fz >= 0
+                   (stance forces and the impact impulse alike); motor torque limits; joint limits;
+                   swing toe and heel above ground (in the first quarter of the step down to
+                   -liftoff_allowance: the undeflected swing foot starts below the real one by the
+                   old stance springs' deflection, ~2.4 cm; the real foot lifts as they extend).
 Cost: integral of c_u |u_joint|^2 + c_phi . phi_b^2 (eq. 15), c_u = 1e-4, c_phi = (20, 1, 30),
 plus a small smoothness regulariser on the node accelerations (ProblemOptions.c_da).
 
-The swing leg's springs are locked (eq. 6) at the deflection they had at the impact that
-began the domain (continuity of the configuration through impact, so the achilles rod stays
-closed); see hzd_jax/gait/README.md.
+The swing leg's springs are locked at rest (eq. 6, q_s = q_hs = 0). An earlier version locked them
+at the deflection of the impact that began the domain (no configuration jump); measured in
+MuJoCo, the unloaded swing leg's springs relax to rest within ~20 ms, which put the real swing
+foot 2.3-2.5 cm below the plan all through the swing and made it strike at tau 0.86-0.90
+(hzd_jax/gait/README.md).
 """
 
 from __future__ import annotations
@@ -70,6 +78,25 @@ class ProblemOptions:
     #: cost (measured without it: +-50 rad/s^2 on the swing knee, Bézier regression error 12.9
     #: rad/s^2). The second difference costs a smooth a almost nothing and a zig-zag 16x its square.
     c_dda: float = 1e-4
+    #: how far below the ground the undeflected swing toe/heel may be at tau = 0, ramped to 0 at
+    #: tau = liftoff_tau [m]
+    liftoff_allowance: float = 0.03
+    liftoff_tau: float = 0.25
+    #: fraction of eq. 4's foot-moment bound (l/2) fz the plan may use (the centre of pressure within
+    #: the middle part of the foot). With 1.0 the optimum sat on the bound at lift-off and
+    #: touch-down, and in MuJoCo the passive-in-PD stance foot rolled onto its heel (toe up 2-13 cm
+    #: within 5 s, measured) and the robot fell.
+    foot_moment_margin: float = 0.5
+
+
+#: bump when the NLP's variables or constraints change (warm starts from another version use the
+#: primal trajectories only)
+NLP_VERSION = 6
+
+
+def reset_indices(side: str) -> tuple[int, int, int]:
+    """Indices in q (22,) of the shin spring, heel spring and tarsus of `side` (the relabeling's reset)."""
+    return tuple(spec.qvel_index(side, j) for j in ("shin", "heel_spring", "tarsus"))
 
 
 def mirror_q22() -> np.ndarray:
@@ -175,7 +202,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         alpha = V.add(f"alpha{d}", (9, 7), al_lb, al_ub)
         vplus = V.add(f"vplus{d}", (22,), -20, 20)
         Lam = V.add(f"Lam{d}", (9,))
-        D[d] = dict(Q=Q, V=Vv, A=A, U=U, L=Lm, alpha=alpha, vplus=vplus, Lam=Lam, st=st, sw=sw)
+        qpost = V.add(f"qpost{d}", (22,), qlo, qhi)
+        D[d] = dict(Q=Q, V=Vv, A=A, U=U, L=Lm, alpha=alpha, vplus=vplus, Lam=Lam, qpost=qpost, st=st, sw=sw)
 
         # --- collocation
         qd = qdot(Q, Vv)
@@ -187,13 +215,25 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         _, _, hola = wm.hol(st)
         C.add("holonomic_acc", hola.map(N)(Q, Vv, A) / 10.0)
         hol, _, _ = wm.hol(st)
-        C.add("achilles_closed", hol(Q[:, 0])[5:7] * 100.0)
+        # The rod of the swing leg (reset by the relabeling, its tarsus re-solved) is closed at the first
+        # node. The stance leg's rod is not restated: it was closed at the previous domain's start and
+        # held by J a + Jdot v = 0 and J v+ = 0 since; restating it left the equality Jacobian with a
+        # singular value of 3e-10 (measured) and IPOPT's multipliers exploding (inf_du ~1e6 at the
+        # previous solution, slow or failed warm starts).
+        rod_sw = 5 + spec.SIDES.index(sw)
+        C.add("achilles_closed", hol(Q[:, 0])[rod_sw] * 100.0)
         # --- contact forces: friction cone, unilateral, foot moment (eq. 4)
         fx, fy, fz, my = Lm[0, :], Lm[1, :], Lm[2, :], Lm[3, :]  # stance sole force x, y, z and pitch moment
         C.add("unilateral", fz, 0.0, np.inf)
         C.add("friction_cone", opts.mu ** 2 * fz ** 2 - fx ** 2 - fy ** 2, 0.0, np.inf)
         half = spec.FOOT_LENGTH / 2
-        C.add("foot_moment", ca.vertcat(half * fz - my, half * fz + my), 0.0, np.inf)
+        cop = opts.foot_moment_margin * half
+        C.add("foot_moment", ca.vertcat(cop * fz - my, cop * fz + my), 0.0, np.inf)
+        # yaw moment within what friction at toe and heel can hold, |mz| <= mu l/2 fz: without it
+        # the optimum asked up to 5x that at lift-off and touch-down, and the stance foot spun
+        # ~0.1 rad per step in MuJoCo (the heading drifted 0.7 rad in 6 s)
+        mz = Lm[4, :]
+        C.add("foot_yaw_friction", ca.vertcat(opts.mu * half * fz - mz, opts.mu * half * fz + mz), 0.0, np.inf)
         # --- virtual constraints
         y, dy = wm.outputs(st)
         Yd = alpha @ ca.DM(Bz.T)  # (9, N)
@@ -205,7 +245,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         mid = (N - 1) // 2
         C.add("clearance", sole(Q[:, mid])[2], opts.clearance_min, np.inf)
         th = wm.toe_heel_z(sw).map(N - 2)(Q[:, 1:N - 1])
-        C.add("swing_above_ground", th, 0.0, np.inf)
+        ramp = -opts.liftoff_allowance * np.clip(1.0 - tau[1:N - 1] / opts.liftoff_tau, 0.0, 1.0)
+        C.add("swing_above_ground", th, np.repeat(ramp[None, :], 2, 0).reshape(-1, order="F"), np.inf)
         end = sole(Q[:, N - 1])
         C.add("touchdown", ca.vertcat(end[2], end[4]))
         C.add("impact_velocity", solev(Q[:, N - 1], Vv[:, N - 1])[2], *opts.impact_velocity)
@@ -213,8 +254,22 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         widths.append(width)
         if not symmetric:
             C.add("step_width_each", width, opts.step_width[0], np.inf)
-        # --- impact onto the next domain (its stance = this swing side)
-        C.add("impact", wm.impact(sw)(Q[:, N - 1], Vv[:, N - 1], vplus, Lam) / 10.0)
+        # --- relabeling reset + impact onto the next domain (its stance = this swing side)
+        land = end
+        q_trans = ca.vertcat(Q[0, N - 1] - land[0], Q[1, N - 1] - land[1], Q[2:, N - 1])
+        keep = [i for i in range(22) if i not in reset_indices(st)]
+        C.add("relabel_keep", qpost[keep] - q_trans[keep])
+        C.add("relabel_springs_rest", qpost[list(reset_indices(st)[:2])])
+        # (the rods at qpost are closed by the next domain's achilles_closed: qpost is its first node;
+        # stating it here too made the equalities linearly dependent and the multipliers blow up)
+        C.add("impact", wm.impact(sw)(qpost, Vv[:, N - 1], vplus, Lam) / 10.0)
+        # the impact impulse on the new stance sole obeys the same contact limits as the stance forces
+        # (unilateral, friction cone, eq. 4); without this the optimum landed the swing foot moving
+        # 2.8-4.6 m/s sideways and let the plastic impact absorb it (in MuJoCo: a 5-13 cm slide)
+        C.add("impact_unilateral", Lam[2], 0.0, np.inf)
+        C.add("impact_friction_cone", opts.mu ** 2 * Lam[2] ** 2 - Lam[0] ** 2 - Lam[1] ** 2, 0.0, np.inf)
+        C.add("impact_foot_moment", ca.vertcat(cop * Lam[2] - Lam[3], cop * Lam[2] + Lam[3]), 0.0, np.inf)
+        C.add("impact_yaw_friction", ca.vertcat(opts.mu * half * Lam[2] - Lam[4], opts.mu * half * Lam[2] + Lam[4]), 0.0, np.inf)
         # --- cost (trapezoid), joint torques
         gear = ca.DM(wm.tree.gear)
         w = np.full(N, h)
@@ -234,11 +289,7 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
     for d in range(len(domains)):
         cur = D[d]
         nxt = D[(d + 1) % len(domains)]
-        sole, _ = wm.sole(cur["sw"])
-        q_end = cur["Q"][:, N - 1]
-        land = sole(q_end)
-        q_next0 = ca.vertcat(q_end[0] - land[0], q_end[1] - land[1], q_end[2:])
-        v_next0 = cur["vplus"]
+        q_next0, v_next0 = cur["qpost"], cur["vplus"]
         if symmetric:
             q_next0, v_next0 = Rm @ q_next0, Rm @ v_next0
         C.add("periodicity_q", nxt["Q"][:, 0] - q_next0)
