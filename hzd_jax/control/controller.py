@@ -120,8 +120,9 @@ class Params:
     stance_foot_pd: () 1.0: the PD of eq. 21 also drives the stance foot motor; 0.0 (default): the
         stance foot is left to the feedforward ("we leave the stance foot passive", Sec. III-A), and
         the PD uses the square (9, 9) Jacobian of the other nine motors
-    foot_moment_cap: () 1.0 (default): the stance foot motor torque is bounded by the foot-moment
-        limit of eq. 4, |tau| <= (l/2) lambda_z, with lambda_z the feedforward's normal force; 0.0: off
+    foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
+        foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
+        force (1.0: eq. 4 as printed); 0.0: off
     """
 
     kp: jax.Array
@@ -315,8 +316,8 @@ class WalkingController:
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
         lim = params.torque_limit
         foot = jnp.where(stance_right, self.foot_right, self.foot_left)
-        cap = spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / jnp.asarray(nm.gear, dtype)[foot]
-        lim_foot = jnp.where(params.foot_moment_cap > 0.5, jnp.minimum(lim[foot], cap), lim[foot])
+        cap = params.foot_moment_cap * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / jnp.asarray(nm.gear, dtype)[foot]
+        lim_foot = jnp.where(params.foot_moment_cap > 0.0, jnp.minimum(lim[foot], cap), lim[foot])
         lim = lim.at[foot].set(lim_foot)
         ctrl = jnp.clip(u, -lim, lim)
 
