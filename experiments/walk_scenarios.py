@@ -4,8 +4,7 @@
 
 For each scenario (command or schedule) the gait is the library (or, without a library,
 the single gait file nearest to the command), the start is that gait's initial state,
-and two parameter sets run: the paper's (defaults) and the variant that the diagnosis
-found to last longest (swing foot pitch gains K_p, K_d = 200, 8 instead of 25, 2).
+and each parameter set of --variants runs (default: the paper's gains only).
 Results (the `hzd walk` summary per run) go to a JSON file, written atomically after each run
 (a rerun skips finished runs).
 """
@@ -56,6 +55,8 @@ def main(argv=None):
     ap.add_argument("--out", default="experiments/results/walk_scenarios.json")
     ap.add_argument("--plots")
     ap.add_argument("--only", help="scenario names separated by ','")
+    ap.add_argument("--variants", default='{"paper": {}}',
+                    help='JSON {name: {Params field: value}}, e.g. \'{"paper": {}, "fp_y_0.05": {"fp_kp": [0.1, 0.05]}}\'')
     a = ap.parse_args(argv)
     m = assets.load_model("flat")
     mh = assets.file_hash()
@@ -73,10 +74,8 @@ def main(argv=None):
     ctl = WalkingController(nm, 0.4)
     base = Params.default(nm)
     f32 = jnp.float32
-    variants = {
-        "paper": base,
-        "foot_pitch_200_8": base.replace(kp=base.kp.at[8].set(200.0), kd=base.kd.at[8].set(8.0)),
-    }
+    variants = {name: base.replace(**{k: jnp.asarray(v, f32) for k, v in ov.items()})
+                for name, ov in json.loads(a.variants).items()}
     step = jax.jit(ctl.step)
     out = Path(a.out)
     results = json.loads(out.read_text()) if out.exists() else {}

@@ -1,0 +1,146 @@
+"""Batched search over the regulator gains the paper does not give (foot placement K~p, K~d) and a few
+controller settings, on the shipped gait library, in MJX (GPU-sized; runs on CPU for a smoke test).
+
+    python -m experiments.walk_tune [--library gaits/cassie_library.npz] [--seconds 10] [--out FILE] [--tiny]
+
+Every combination of the GRID below runs with every command of COMMANDS (one robot each), from the
+library gait's initial state nearest to the command, paper gains (eq. 21) otherwise. Per robot:
+survival time (pelvis above 0.6 m, finite state) and the largest |step-averaged velocity - command|
+over steps that ended after 3 s (the controller's v_bar, sampled every 50 ms). Per combination: the
+number of commands survived and the worst velocity error among them. Results as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import time
+
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -0.3), (0.5, 0.3)]
+GRID = {
+    "fp_kp_x": [0.1, 0.2],
+    "fp_kp_y": [0.05, 0.1, 0.2, 0.3],
+    "fp_kd_y": [0.0, 0.05, 0.15],
+    "foot_moment_cap": [1.0, 0.5],
+    "acc_kv_y": [0.6, 1.5],
+}
+RECORD_DT = 0.05  # [s]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--library", default="gaits/cassie_library.npz")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--out", default="experiments/results/walk_tune.json")
+    ap.add_argument("--tiny", action="store_true", help="2 combinations x 2 commands x 0.2 s (CPU smoke test)")
+    a = ap.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    import numpy as np
+    from mujoco import mjx
+
+    from hzd_jax.control.controller import Obs, Params, WalkingController
+    from hzd_jax.control.gaits import load_gaits, nearest_x0
+    from hzd_jax.control.nominal import NominalModel
+    from hzd_jax.control.rollout import Schedule, make_mjx_rollout
+    from hzd_jax.model import assets
+
+    jax.config.update("jax_default_matmul_precision", "highest")
+    grid, commands, seconds = GRID, COMMANDS, a.seconds
+    if a.tiny:
+        grid, commands, seconds = {"fp_kp_y": [0.1, 0.2]}, COMMANDS[:2], 0.2
+    names = list(grid)
+    combos = [dict(zip(names, v)) for v in itertools.product(*grid.values())]
+    rows = [(ci, cmd) for ci in range(len(combos)) for cmd in commands]
+    batch = len(rows)
+
+    m = assets.load_model("flat")
+    lib, x0s = load_gaits(a.library, assets.file_hash())
+    nm = NominalModel.from_mjmodel(m)
+    ctl = WalkingController(nm, lib.step_time)
+    f32 = jnp.float32
+    base = Params.default(nm)
+    lo = np.array([lib.vx_axis[0], lib.vy_axis[0]])
+    hi = np.array([lib.vx_axis[-1], lib.vy_axis[-1]])
+
+    def params_of(combo, cmd):
+        p = base.replace(command=jnp.asarray(cmd, f32))
+        upd = {}
+        if "fp_kp_x" in combo or "fp_kp_y" in combo:
+            upd["fp_kp"] = jnp.asarray([combo.get("fp_kp_x", float(base.fp_kp[0])), combo.get("fp_kp_y", float(base.fp_kp[1]))], f32)
+        if "fp_kd_y" in combo:
+            upd["fp_kd"] = jnp.asarray([float(base.fp_kd[0]), combo["fp_kd_y"]], f32)
+        if "acc_kv_y" in combo:
+            upd["acc_kv"] = jnp.asarray([float(base.acc_kv[0]), combo["acc_kv_y"]], f32)
+        if "foot_moment_cap" in combo:
+            upd["foot_moment_cap"] = jnp.asarray(combo["foot_moment_cap"], f32)
+        return p.replace(**upd)
+
+    plist = [params_of(combos[ci], cmd) for ci, cmd in rows]
+    params = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *plist)
+    d = mujoco.MjData(m)
+    qpos, qvel = [], []
+    for _, cmd in rows:
+        x0 = nearest_x0(lib, x0s, *cmd)
+        qpos.append(x0[:m.nq])
+        qvel.append(x0[m.nq:])
+    mx = mjx.put_model(m)
+    mujoco.mj_forward(m, d)
+    dx1 = mjx.put_data(m, d)
+    dxb = jax.vmap(lambda q, v: mjx.forward(mx, dx1.replace(qpos=q, qvel=v)))(jnp.asarray(np.array(qpos), f32),
+                                                                            jnp.asarray(np.array(qvel), f32))
+    cs = jax.vmap(lambda p, q, v, vl: ctl.init(p, Obs(q, v, jnp.zeros((), f32)), stance_right=False, v_last=vl))(
+        params, dxb.qpos, dxb.qvel, jnp.asarray(np.clip(np.array([c for _, c in rows]), lo, hi), f32))
+    n_steps = int(round(seconds / ctl.control_dt))
+    n_sub = int(round(ctl.control_dt / m.opt.timestep))
+    every = max(1, int(round(RECORD_DT / ctl.control_dt)))
+    n_steps -= n_steps % every
+    cmds = jnp.asarray(np.array([c for _, c in rows]), f32)
+    sched = Schedule(jnp.zeros((batch, 1), f32), cmds[:, None, :])
+    run = jax.vmap(make_mjx_rollout(ctl, n_sub, n_steps, record_every=every), in_axes=(None, 0, 0, 0, None, 0))
+    t0 = time.perf_counter()
+    comp = jax.jit(run).lower(mx, dxb, params, cs, lib, sched).compile()
+    t1 = time.perf_counter()
+    _, rec = jax.block_until_ready(comp(mx, dxb, params, cs, lib, sched))
+    t2 = time.perf_counter()
+    t = np.asarray(rec.t)[0] + ctl.control_dt * every  # time at the end of each recorded chunk
+    alive = np.asarray(rec.alive)  # (batch, n_rec)
+    v_last = np.asarray(rec.info.v_last)  # (batch, n_rec, 2)
+    n_st = np.asarray(rec.info.v_last)  # noqa: F841
+    results = []
+    for b, (ci, cmd) in enumerate(rows):
+        dead = np.nonzero(~alive[b])[0]
+        survived = seconds if len(dead) == 0 else float(t[dead[0]])
+        late = (t >= 3.4) & alive[b]
+        err = float(np.abs(v_last[b, late] - np.asarray(cmd)).max()) if late.any() else float("nan")
+        results.append({"combo": ci, "command": list(cmd), "survived_s": survived, "velocity_error": err})
+    summary = []
+    for ci, combo in enumerate(combos):
+        rs = [r for r in results if r["combo"] == ci]
+        ok = [r for r in rs if r["survived_s"] >= seconds - 1e-6]
+        summary.append({**combo, "survived": len(ok), "of": len(rs),
+                        "mean_survival_s": float(np.mean([r["survived_s"] for r in rs])),
+                        "worst_velocity_error_survivors": max([r["velocity_error"] for r in ok], default=float("nan")),
+                        "per_command": {f"{r['command'][0]:+.1f},{r['command'][1]:+.1f}": [round(r["survived_s"], 2), round(r["velocity_error"], 3)] for r in rs}})
+    summary.sort(key=lambda s: (-s["survived"], -s["mean_survival_s"], s["worst_velocity_error_survivors"]))
+    out = {"device": str(jax.devices()[0]), "jax": jax.__version__, "mujoco": mujoco.__version__,
+           "date": time.strftime("%Y-%m-%d"), "library": a.library, "seconds": seconds, "batch": batch,
+           "commands": commands, "grid": grid, "compile_s": t1 - t0, "run_s": t2 - t1,
+           "physics_steps_per_s": batch * n_steps * n_sub / (t2 - t1), "ranking": summary}
+    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+    with open(a.out + ".part", "w") as f:
+        json.dump(out, f, indent=1)
+    os.replace(a.out + ".part", a.out)
+    for s in summary[:10]:
+        print({k: s[k] for k in names + ["survived", "of", "mean_survival_s", "worst_velocity_error_survivors"]})
+    print(f"batch {batch}, compile {t1 - t0:.1f} s, run {t2 - t1:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
