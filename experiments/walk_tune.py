@@ -37,6 +37,7 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--out", default="experiments/results/walk_tune.json")
     ap.add_argument("--tiny", action="store_true", help="2 combinations x 2 commands x 0.2 s (CPU smoke test)")
+    ap.add_argument("--grid", help="JSON {setting: [values]} instead of GRID")
     a = ap.parse_args(argv)
 
     import jax
@@ -52,7 +53,7 @@ def main(argv=None):
     from hzd_jax.model import assets
 
     jax.config.update("jax_default_matmul_precision", "highest")
-    grid, commands, seconds = GRID, COMMANDS, a.seconds
+    grid, commands, seconds = (json.loads(a.grid) if a.grid else GRID), COMMANDS, a.seconds
     if a.tiny:
         grid, commands, seconds = {"fp_kp_y": [0.1, 0.2]}, COMMANDS[:2], 0.2
     names = list(grid)
@@ -74,8 +75,8 @@ def main(argv=None):
         upd = {}
         if "fp_kp_x" in combo or "fp_kp_y" in combo:
             upd["fp_kp"] = jnp.asarray([combo.get("fp_kp_x", float(base.fp_kp[0])), combo.get("fp_kp_y", float(base.fp_kp[1]))], f32)
-        if "fp_kd_y" in combo:
-            upd["fp_kd"] = jnp.asarray([float(base.fp_kd[0]), combo["fp_kd_y"]], f32)
+        if "fp_kd_x" in combo or "fp_kd_y" in combo:
+            upd["fp_kd"] = jnp.asarray([combo.get("fp_kd_x", float(base.fp_kd[0])), combo.get("fp_kd_y", float(base.fp_kd[1]))], f32)
         if "acc_kv_y" in combo:
             upd["acc_kv"] = jnp.asarray([float(base.acc_kv[0]), combo["acc_kv_y"]], f32)
         if "foot_moment_cap" in combo:
@@ -112,7 +113,6 @@ def main(argv=None):
     t = np.asarray(rec.t)[0] + ctl.control_dt * every  # time at the end of each recorded chunk
     alive = np.asarray(rec.alive)  # (batch, n_rec)
     v_last = np.asarray(rec.info.v_last)  # (batch, n_rec, 2)
-    n_st = np.asarray(rec.info.v_last)  # noqa: F841
     results = []
     for b, (ci, cmd) in enumerate(rows):
         dead = np.nonzero(~alive[b])[0]
