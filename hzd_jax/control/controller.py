@@ -74,8 +74,12 @@ PAPER_ACC_KV = (0.80, 0.60)
 PAPER_ACC_KI = (1.90, 0.0)
 PAPER_DECAY = 0.9995
 #: Foot-placement PD gains [s]: the paper gives no values; ours.
-FP_KP = (0.10, 0.10)
-FP_KD = (0.05, 0.05)
+# The paper does not give K~p, K~d. Chosen by a batched MJX search on the shipped library
+# (experiments/walk_tune.py, H100, experiments/results/walk_tune_gpu_h100*.json): the lateral
+# derivative gain decides survival (mean commands survived of 7 over the grid: 0.38 / 2.47 / 5.53
+# for K~d,y = 0 / 0.05 / 0.15); with these values 6 of 7 commands walk 20 s (all but vx = 1.0 m/s).
+FP_KP = (0.10, 0.15)
+FP_KD = (0.15, 0.15)
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
