@@ -41,11 +41,10 @@ def main(argv=None):
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
     from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.gaits import load_gaits, nearest_x0
+    from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
     from hzd_jax.control.metrics import summarize
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.control.rollout import Schedule, rollout_mujoco
-    from hzd_jax.gaitlib.record import atomic_savez  # noqa: F401  (atomic JSON below)
     from hzd_jax.model import assets
 
     ap = argparse.ArgumentParser()
@@ -98,8 +97,7 @@ def main(argv=None):
             mujoco.mj_forward(m, d)
             p = p.replace(command=jnp.asarray(v0, f32))
             obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
-            v_last = np.clip(v0, [lib.vx_axis[0], lib.vy_axis[0]], [lib.vx_axis[-1], lib.vy_axis[-1]])
-            cs = ctl.init(p, obs0, v_last=v_last)
+            cs = ctl.init(p, obs0, v_last=clip_to_grid(lib, v0))
             rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)), step_fn=step)
             s = summarize(rec, ctl.control_dt, a.seconds)
             s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco")

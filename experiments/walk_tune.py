@@ -47,7 +47,7 @@ def main(argv=None):
     from mujoco import mjx
 
     from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.gaits import load_gaits, nearest_x0
+    from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.control.rollout import Schedule, make_mjx_rollout
     from hzd_jax.model import assets
@@ -67,8 +67,6 @@ def main(argv=None):
     ctl = WalkingController(nm, lib.step_time)
     f32 = jnp.float32
     base = Params.default(nm)
-    lo = np.array([lib.vx_axis[0], lib.vy_axis[0]])
-    hi = np.array([lib.vx_axis[-1], lib.vy_axis[-1]])
 
     def params_of(combo, cmd):
         p = base.replace(command=jnp.asarray(cmd, f32))
@@ -97,7 +95,7 @@ def main(argv=None):
     dxb = jax.vmap(lambda q, v: mjx.forward(mx, dx1.replace(qpos=q, qvel=v)))(jnp.asarray(np.array(qpos), f32),
                                                                             jnp.asarray(np.array(qvel), f32))
     cs = jax.vmap(lambda p, q, v, vl: ctl.init(p, Obs(q, v, jnp.zeros((), f32)), stance_right=False, v_last=vl))(
-        params, dxb.qpos, dxb.qvel, jnp.asarray(np.clip(np.array([c for _, c in rows]), lo, hi), f32))
+        params, dxb.qpos, dxb.qvel, clip_to_grid(lib, jnp.asarray(np.array([c for _, c in rows]), f32)))
     n_steps = int(round(seconds / ctl.control_dt))
     n_sub = int(round(ctl.control_dt / m.opt.timestep))
     every = max(1, int(round(RECORD_DT / ctl.control_dt)))

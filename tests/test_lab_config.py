@@ -50,11 +50,15 @@ def test_shipped_configs_load():
     ("controller: {kind: running}\n", "'controller'", "kind"),
 ])
 def test_bad_config_names_file_key_expected(tmp_path, text, key, expected):
-    p = _write(tmp_path, text)
+    assert_config_error(_write(tmp_path, text), key, expected)
+
+
+def assert_config_error(path, key, expected):
+    """Loading `path` stops with one line naming the file, the key and what was expected."""
     with pytest.raises(ConfigError) as e:
-        load_config(p)
+        load_config(path)
     msg = str(e.value)
-    assert str(p) in msg and key in msg and expected in msg, msg
+    assert str(path) in msg and key in msg and expected in msg, msg
     assert "\n" not in msg
 
 

@@ -23,15 +23,11 @@ import pytest
 from hzd_jax.lab import config, plant, sweep
 from hzd_jax.lab.config import ConfigError, load_config
 
+from .test_lab_config import _write, assert_config_error
+
 REPO = Path(__file__).resolve().parents[1]
 GAIT = "gaits/single/gait_vx+0.50_vy+0.00.npz"
 WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml")
-
-
-def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:
-    p = tmp_path / name
-    p.write_text(text)
-    return p
 
 
 def _gait_model_mismatch() -> str | None:
@@ -85,12 +81,7 @@ def test_defaults_are_the_controllers(mj_model):
     ("controller: {kind: running}\n", "'controller'", "'stand', 'walking'"),
 ])
 def test_bad_walking_config_names_file_key_expected(tmp_path, text, key, expected):
-    p = _write(tmp_path, text)
-    with pytest.raises(ConfigError) as e:
-        load_config(p)
-    msg = str(e.value)
-    assert str(p) in msg and key in msg and expected in msg, msg
-    assert "\n" not in msg
+    assert_config_error(_write(tmp_path, text), key, expected)
 
 
 def test_walking_accepts_speed_commands():

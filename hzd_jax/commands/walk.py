@@ -34,7 +34,7 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
         jax.config.update("jax_compilation_cache_dir", str(Path(__file__).resolve().parents[2] / ".jax_cache"))
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     from ..control.controller import Obs, Params, WalkingController
-    from ..control.gaits import load_gaits, nearest_x0
+    from ..control.gaits import clip_to_grid, load_gaits, nearest_x0
     from ..control.metrics import summarize
     from ..control.nominal import NominalModel
     from ..control.rollout import Schedule, load_schedule, make_mjx_rollout, rollout_mujoco
@@ -60,7 +60,7 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     if start == "gait":
         x0 = nearest_x0(lib, x0s, *v0)
         d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
-        v_last = np.clip(v0, [lib.vx_axis[0], lib.vy_axis[0]], [lib.vx_axis[-1], lib.vy_axis[-1]])
+        v_last = clip_to_grid(lib, v0)
     else:
         mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
         v_last = np.zeros(2)

@@ -47,4 +47,14 @@ def nearest_x0(lib: GaitLibrary, x0: np.ndarray, vx: float, vy: float) -> np.nda
     return np.asarray(x0[i, j, 0], float)
 
 
-__all__ = ["library_from_record", "load_gaits", "nearest_x0"]
+def clip_to_grid(lib: GaitLibrary, v):
+    """v (..., 2) [m/s] clipped to the library's speed box: the v_bar_{k-1} a run starts with."""
+    import jax.numpy as jnp
+
+    v = jnp.asarray(v)
+    lo = jnp.asarray([lib.vx_axis[0], lib.vy_axis[0]], v.dtype)
+    hi = jnp.asarray([lib.vx_axis[-1], lib.vy_axis[-1]], v.dtype)
+    return jnp.clip(v, lo, hi)
+
+
+__all__ = ["library_from_record", "load_gaits", "nearest_x0", "clip_to_grid"]

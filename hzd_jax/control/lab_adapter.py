@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 from ..model import spec as mspec
 from .controller import Obs, Params, WalkingController
-from .gaits import load_gaits
+from .gaits import clip_to_grid, load_gaits
 from .nominal import NominalModel
 
 
@@ -34,10 +34,7 @@ class LabWalkingController:
     output_names: tuple = mspec.OUTPUT_NAMES
 
     def init(self, params: Params, obs):
-        lib = self.library
-        lo = jnp.asarray([lib.vx_axis[0], lib.vy_axis[0]], params.kp.dtype)
-        hi = jnp.asarray([lib.vx_axis[-1], lib.vy_axis[-1]], params.kp.dtype)
-        v_last = jnp.clip(jnp.asarray(obs.command, params.kp.dtype), lo, hi)  # as `hzd walk --start gait`
+        v_last = clip_to_grid(self.library, jnp.asarray(obs.command, params.kp.dtype))  # as `hzd walk --start gait`
         return self.walking.init(params, Obs(obs.qpos, obs.qvel, obs.time), v_last=v_last)
 
     def step(self, params: Params, state, obs):

@@ -12,7 +12,6 @@ Pure functions (no jit here: callers jit and vmap).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 

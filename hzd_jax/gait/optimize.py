@@ -199,7 +199,6 @@ def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float
         )
     if "right" not in per:
         L = per["left"]
-        L["q_impact_next"] = L["q_impact"] @ Rq.T  # left stance ends; right stance begins mirrored
         lam_m = L["lam"].copy()
         # stance sole wrench (x, y, z, pitch, yaw) mirrors as (x, -y, z, pitch, -yaw); rods swap
         lam_m[:, 1] *= -1
@@ -208,7 +207,7 @@ def extract_record(prob, wm, m, x: np.ndarray, stats: dict, vx: float, vy: float
         per["right"] = dict(qpos=L["qpos"] @ Rq.T, qvel=L["qvel"] @ Rv.T, qacc=L["qacc"] @ Rv.T,
                             ctrl=L["ctrl"] @ Ru.T, lam=lam_m,
                             alpha=L["alpha"] * mirror.OUTPUT_SIGN[:, None], vplus=Rv @ L["vplus"], Lam=L["Lam"],
-                            q_impact=L["q_impact_next"])
+                            q_impact=L["q_impact"] @ Rq.T)
     order = ("left", "right")
     stack = lambda k: np.stack([per[s][k] for s in order], 0)  # noqa: E731
     qpos, qvel, qacc, ctrl, lam = (stack(k) for k in ("qpos", "qvel", "qacc", "ctrl", "lam"))

@@ -255,8 +255,7 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         if not symmetric:
             C.add("step_width_each", width, opts.step_width[0], np.inf)
         # --- relabeling reset + impact onto the next domain (its stance = this swing side)
-        land = end
-        q_trans = ca.vertcat(Q[0, N - 1] - land[0], Q[1, N - 1] - land[1], Q[2:, N - 1])
+        q_trans = ca.vertcat(Q[0, N - 1] - end[0], Q[1, N - 1] - end[1], Q[2:, N - 1])  # new stance sole at 0
         keep = [i for i in range(22) if i not in reset_indices(st)]
         C.add("relabel_keep", qpost[keep] - q_trans[keep])
         C.add("relabel_springs_rest", qpost[list(reset_indices(st)[:2])])

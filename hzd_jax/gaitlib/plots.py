@@ -60,6 +60,13 @@ def _grid_figure(rows, vx, vy, taus, title, path):
                 ax.set_ylabel(f"{label}\nvy [m/s]")
         fig.colorbar(cs, ax=axes[r, :].tolist(), shrink=0.9, label=label)
     fig.suptitle(title)
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    """Write the figure atomically (a partial PNG never replaces a finished one) and close it."""
+    import matplotlib.pyplot as plt
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.part{path.suffix}")
@@ -88,13 +95,7 @@ def _line_figure(rows, speed, speed_name, taus, title, path):
             ax.legend(fontsize=7, ncol=len(taus))
     axes[-1, 0].set_xlabel(f"{speed_name} [m/s]")
     fig.suptitle(title)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.part{path.suffix}")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return _save(fig, path)
 
 
 def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus=TAUS,
