@@ -21,6 +21,10 @@ import time
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -0.3), (0.5, 0.3)]
+#: The issue's joystick schedule (segment start [s], vx, vy), run with --joystick as an extra "command".
+JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)]
+#: Scalar Params fields a grid may set directly (besides the per-axis keys fp_kp_x, ... below).
+SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max")
 GRID = {
     "fp_kp_x": [0.1, 0.2],
     "fp_kp_y": [0.05, 0.1, 0.2, 0.3],
@@ -38,6 +42,7 @@ def main(argv=None):
     ap.add_argument("--out", default="experiments/results/walk_tune.json")
     ap.add_argument("--tiny", action="store_true", help="2 combinations x 2 commands x 0.2 s (CPU smoke test)")
     ap.add_argument("--grid", help="JSON {setting: [values]} instead of GRID")
+    ap.add_argument("--joystick", action="store_true", help="also run the issue's joystick schedule (JOYSTICK)")
     a = ap.parse_args(argv)
 
     import jax
@@ -53,9 +58,11 @@ def main(argv=None):
     from hzd_jax.model import assets
 
     jax.config.update("jax_default_matmul_precision", "highest")
-    grid, commands, seconds = (json.loads(a.grid) if a.grid else GRID), COMMANDS, a.seconds
+    grid, commands, seconds = (json.loads(a.grid) if a.grid else GRID), list(COMMANDS), a.seconds
     if a.tiny:
         grid, commands, seconds = {"fp_kp_y": [0.1, 0.2]}, COMMANDS[:2], 0.2
+    if a.joystick:
+        commands.append("joystick")
     names = list(grid)
     combos = [dict(zip(names, v)) for v in itertools.product(*grid.values())]
     rows = [(ci, cmd) for ci in range(len(combos)) for cmd in commands]
@@ -68,8 +75,16 @@ def main(argv=None):
     f32 = jnp.float32
     base = Params.default(nm)
 
+    def segments(cmd):
+        """(times (4,), commands (4, 2)): the joystick schedule, or a constant command padded to 4 segments."""
+        segs = JOYSTICK if cmd == "joystick" else [(t, *cmd) for t, _, _ in JOYSTICK]
+        return [s[0] for s in segs], [s[1:] for s in segs]
+
+    def first(cmd):
+        return tuple(segments(cmd)[1][0])
+
     def params_of(combo, cmd):
-        p = base.replace(command=jnp.asarray(cmd, f32))
+        p = base.replace(command=jnp.asarray(first(cmd), f32))
         upd = {}
         if "fp_kp_x" in combo or "fp_kp_y" in combo:
             upd["fp_kp"] = jnp.asarray([combo.get("fp_kp_x", float(base.fp_kp[0])), combo.get("fp_kp_y", float(base.fp_kp[1]))], f32)
@@ -77,8 +92,9 @@ def main(argv=None):
             upd["fp_kd"] = jnp.asarray([combo.get("fp_kd_x", float(base.fp_kd[0])), combo.get("fp_kd_y", float(base.fp_kd[1]))], f32)
         if "acc_kv_y" in combo:
             upd["acc_kv"] = jnp.asarray([float(base.acc_kv[0]), combo["acc_kv_y"]], f32)
-        if "foot_moment_cap" in combo:
-            upd["foot_moment_cap"] = jnp.asarray(combo["foot_moment_cap"], f32)
+        for k in SCALAR_KEYS:
+            if k in combo:
+                upd[k] = jnp.asarray(combo[k], f32)
         return p.replace(**upd)
 
     plist = [params_of(combos[ci], cmd) for ci, cmd in rows]
@@ -86,7 +102,7 @@ def main(argv=None):
     d = mujoco.MjData(m)
     qpos, qvel = [], []
     for _, cmd in rows:
-        x0 = nearest_x0(lib, x0s, *cmd)
+        x0 = nearest_x0(lib, x0s, *first(cmd))
         qpos.append(x0[:m.nq])
         qvel.append(x0[m.nq:])
     mx = mjx.put_model(m)
@@ -95,13 +111,13 @@ def main(argv=None):
     dxb = jax.vmap(lambda q, v: mjx.forward(mx, dx1.replace(qpos=q, qvel=v)))(jnp.asarray(np.array(qpos), f32),
                                                                             jnp.asarray(np.array(qvel), f32))
     cs = jax.vmap(lambda p, q, v, vl: ctl.init(p, Obs(q, v, jnp.zeros((), f32)), stance_right=False, v_last=vl))(
-        params, dxb.qpos, dxb.qvel, clip_to_grid(lib, jnp.asarray(np.array([c for _, c in rows]), f32)))
+        params, dxb.qpos, dxb.qvel, clip_to_grid(lib, jnp.asarray(np.array([first(c) for _, c in rows]), f32)))
     n_steps = int(round(seconds / ctl.control_dt))
     n_sub = int(round(ctl.control_dt / m.opt.timestep))
     every = max(1, int(round(RECORD_DT / ctl.control_dt)))
     n_steps -= n_steps % every
-    cmds = jnp.asarray(np.array([c for _, c in rows]), f32)
-    sched = Schedule(jnp.zeros((batch, 1), f32), cmds[:, None, :])
+    sched = Schedule(jnp.asarray(np.array([segments(c)[0] for _, c in rows]), f32),
+                     jnp.asarray(np.array([segments(c)[1] for _, c in rows]), f32))
     run = jax.vmap(make_mjx_rollout(ctl, n_sub, n_steps, record_every=every), in_axes=(None, 0, 0, 0, None, 0))
     t0 = time.perf_counter()
     comp = jax.jit(run).lower(mx, dxb, params, cs, lib, sched).compile()
@@ -111,13 +127,15 @@ def main(argv=None):
     t = np.asarray(rec.t)[0] + ctl.control_dt * every  # time at the end of each recorded chunk
     alive = np.asarray(rec.alive)  # (batch, n_rec)
     v_last = np.asarray(rec.info.v_last)  # (batch, n_rec, 2)
+    cmd_t = np.asarray(rec.command)  # (batch, n_rec, 2) the command at each record
     results = []
     for b, (ci, cmd) in enumerate(rows):
         dead = np.nonzero(~alive[b])[0]
         survived = seconds if len(dead) == 0 else float(t[dead[0]])
         late = (t >= 3.4) & alive[b]
-        err = float(np.abs(v_last[b, late] - np.asarray(cmd)).max()) if late.any() else float("nan")
-        results.append({"combo": ci, "command": list(cmd), "survived_s": survived, "velocity_error": err})
+        err = float(np.abs(v_last[b, late] - cmd_t[b, late]).max()) if late.any() else float("nan")
+        results.append({"combo": ci, "command": cmd if cmd == "joystick" else list(cmd), "survived_s": survived,
+                        "velocity_error": err})
     summary = []
     for ci, combo in enumerate(combos):
         rs = [r for r in results if r["combo"] == ci]
@@ -125,7 +143,8 @@ def main(argv=None):
         summary.append({**combo, "survived": len(ok), "of": len(rs),
                         "mean_survival_s": float(np.mean([r["survived_s"] for r in rs])),
                         "worst_velocity_error_survivors": max([r["velocity_error"] for r in ok], default=float("nan")),
-                        "per_command": {f"{r['command'][0]:+.1f},{r['command'][1]:+.1f}": [round(r["survived_s"], 2), round(r["velocity_error"], 3)] for r in rs}})
+                        "per_command": {(r["command"] if r["command"] == "joystick" else f"{r['command'][0]:+.1f},{r['command'][1]:+.1f}"):
+                                        [round(r["survived_s"], 2), round(r["velocity_error"], 3)] for r in rs}})
     summary.sort(key=lambda s: (-s["survived"], -s["mean_survival_s"], s["worst_velocity_error_survivors"]))
     out = {"device": str(jax.devices()[0]), "jax": jax.__version__, "mujoco": mujoco.__version__,
            "date": time.strftime("%Y-%m-%d"), "library": a.library, "seconds": seconds, "batch": batch,
