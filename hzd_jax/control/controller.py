@@ -47,8 +47,11 @@ One control step:
     rods closed, springs held). By default the stance foot is passive for the PD
     (paper Sec. III-A: "we leave the stance foot passive"), so dy/dq_m is the square
     (9, 9) matrix of the other nine motors; with stance_foot_pd = 1 it is (9, 10)
-    and (.)^+ the minimum-norm inverse. Joint-side torques, divided by the gears
-    for motor torque (as in the authors' released code).
+    and (.)^+ the minimum-norm inverse. Both cases are one solve:
+    tau = -W^1/2 pinv(dy/dq_m W^1/2) e, W = diag(1, .., w, .., 1) with w = stance_foot_pd at the
+    stance foot motor (w = 0: the foot column drops out and the rest is the square solve; one
+    QR instead of an LU and a QR). Joint-side torques, divided by the gears for motor torque
+    (as in the authors' released code).
  7. Saturation at the motor limits; the stance foot motor also at the foot-moment
     limit of eq. 4, (l/2) lambda_z (foot_moment_cap; the authors' code does the same).
 """
@@ -123,7 +126,8 @@ class Params:
     tau_max: () phase at which the step ends in any case (time fallback)
     stance_foot_pd: () 1.0: the PD of eq. 21 also drives the stance foot motor; 0.0 (default): the
         stance foot is left to the feedforward ("we leave the stance foot passive", Sec. III-A), and
-        the PD uses the square (9, 9) Jacobian of the other nine motors
+        the PD uses the square (9, 9) Jacobian of the other nine motors; values between weight the
+        stance foot's share of the minimum-norm solve
     foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
         foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
         force (1.0: eq. 4 as printed); 0.0: off
@@ -222,8 +226,6 @@ class WalkingController:
         act = np.asarray(spec.ACTUATED_QVEL)
         self.act = act
         self.other = np.array([i for i in range(nominal.nv) if i not in set(act.tolist())])
-        self.P_act = np.eye(nominal.nv)[:, act]  # (nv, 10) selection of the motor dofs
-        self.P_other = np.eye(nominal.nv)[:, self.other]  # (nv, 12)
         self.foot_left = spec.ACTUATOR_NAMES.index("left_foot")
         self.foot_right = spec.ACTUATOR_NAMES.index("right_foot")
         self.keep_left = np.array([i for i in range(len(act)) if i != self.foot_left])
@@ -258,7 +260,7 @@ class WalkingController:
         dtype = obs.qpos.dtype
         t = jnp.asarray(obs.time, dtype)
         qpos, qvel = obs.qpos, obs.qvel
-        kl, kr = nm.kinematics_both(qpos)
+        kl, kr, D, H = nm.evaluate(qpos, qvel)  # one forward-kinematics pass
 
         # ---- 1. step machine
         k_now = select(state.stance_right, kr, kl)
@@ -303,23 +305,19 @@ class WalkingController:
         ddq = gait.curve("ddq", stance_right, tau)[0]
         a_xy = ddq[:2] - (params.acc_kp * (p_a - p_star) + params.acc_kv * (v_tilde - vd) + params.acc_ki * v_int)
         qdd = ddq.at[:2].set(Rz @ a_xy)
-        D = nm.mass_matrix(qpos)
-        H = nm.bias(qpos, qvel)
         B = nm.B(dtype)
         u_ff, lam = idyn.feedforward(D, H, B, kin.Jc, qdd)
 
         # ---- 6. PD on the stance manifold
         Jm = self.manifold_output_jacobian(kin)
         e = params.kp * y + params.kd * dy
-        tau_pd10 = -idyn.min_norm_solve(Jm, e)
-        keep = jnp.where(stance_right, jnp.asarray(self.keep_right), jnp.asarray(self.keep_left))  # (9,) motors
-        tau_pd9 = -jnp.linalg.solve(Jm[:, keep], e)
-        tau_pd = jnp.where(params.stance_foot_pd > 0.5, tau_pd10, jnp.zeros_like(tau_pd10).at[keep].set(tau_pd9))
+        foot = jnp.where(stance_right, self.foot_right, self.foot_left)
+        sqrt_w = jnp.ones(Jm.shape[1], dtype).at[foot].set(jnp.sqrt(jnp.clip(params.stance_foot_pd, 0.0, 1.0)))
+        tau_pd = -sqrt_w * idyn.min_norm_solve(Jm * sqrt_w[None, :], e)  # W^1/2 pinv(Jm W^1/2) e
         u = u_ff + tau_pd / jnp.asarray(nm.gear, dtype)
 
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
         lim = params.torque_limit
-        foot = jnp.where(stance_right, self.foot_right, self.foot_left)
         cap = params.foot_moment_cap * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / jnp.asarray(nm.gear, dtype)[foot]
         lim_foot = jnp.where(params.foot_moment_cap > 0.0, jnp.minimum(lim[foot], cap), lim[foot])
         lim = lim.at[foot].set(lim_foot)
@@ -336,9 +334,9 @@ class WalkingController:
         """dy/dq_m (9, 10): outputs w.r.t. the motor joints with the stance sole flat (6 dof),
         the rods closed and the springs held (the other 12 dofs eliminated)."""
         C = jnp.concatenate([kin.Jc[:5], kin.J_roll, kin.Jc[5:]], axis=0)  # (12, nv)
-        Po, Pm = (jnp.asarray(P, C.dtype) for P in (self.P_other, self.P_act))  # column selections
-        dqo_dqm = -jnp.linalg.solve(C @ Po, C @ Pm)  # (12, 10)
-        return kin.Jy @ Pm + (kin.Jy @ Po) @ dqo_dqm
+        other, act = jnp.asarray(self.other), jnp.asarray(self.act)
+        dqo_dqm = -jnp.linalg.solve(C[:, other], C[:, act])  # (12, 10)
+        return kin.Jy[:, act] + kin.Jy[:, other] @ dqo_dqm
 
 
 def foot_placement(yd, delta):

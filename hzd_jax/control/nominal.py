@@ -1,13 +1,24 @@
 """The controller's nominal model: everything Sec. IV needs from (qpos, qvel), in JAX.
 
-From one forward-kinematics pass (tree.forward_kinematics) the Jacobians are
-assembled geometrically and vectorized (a hinge's column is a_j x (x - p_j) for
-a point, a_j for a rotation; the free joint's linear columns are the identity,
-its angular ones R_pelvis, since MuJoCo's base angular velocity is in the body
-frame). Measured on this 2-core CPU (benchmarks/control_step.py, a first try):
-jax.jacfwd of the scalar tree code took 17.5 s to compile and 950 us per call;
-this assembly is exact to float64 round-off against the CasADi twin and
-mj_fullM (tests/test_control_model.py) and far cheaper.
+Written for XLA: few, wide kernels instead of the body-by-body scalar code of
+model/tree.py (which the CasADi twin uses). On XLA every small `dot` and every
+unfused elementwise group is a kernel of its own, and for one robot (CPU) or a
+batch (GPU) the controller's cost is set by the number of kernels, not by its
+arithmetic. So:
+  * forward kinematics goes level by level down the tree (the bodies of one depth
+    in one batched product; 8 levels for Cassie), with the hinge rotations in the
+    Rodrigues form R = A0 + sin(q) A1 + (1 - cos(q)) A2 from constants;
+  * the Jacobians are assembled geometrically and batched over points (a hinge's
+    column is a_j x (x - p_j) for a point, a_j for a rotation; the free joint's linear
+    columns are the identity, its angular ones -[x - p_0]x R_pelvis and R_pelvis,
+    since MuJoCo's base angular velocity is in the body frame);
+  * the undeflected leg (leg length and pitch outputs) closes the achilles rod in
+    closed form (_LegClosure) instead of by Newton iterations;
+  * D and H come from the bodies' COM Jacobians in one vectorized pass (dynamics()),
+    instead of the recursive Newton-Euler algorithm.
+Every piece is exact to float64 round-off against the CasADi twin, mj_fullM and
+qfrc_bias - qfrc_passive (tests/test_control_model.py). Measured (benchmarks/
+control_step.py): the jitted control step went from 1070 to 239 XLA kernels.
 
 Quantities, for a stance side:
     y (9,)   y^a(q) in spec.OUTPUT_NAMES order [rad or m] (same definitions as outputs.py)
@@ -17,7 +28,7 @@ Quantities, for a stance side:
                 current deflection (eq. 6; rows selecting shin and heel spring dofs)
     D (nv, nv)  inertia incl. armature (= mj_fullM), by the composite sum
                 sum_b m_b Jv_b^T Jv_b + Jw_b^T I_b Jw_b over the bodies' centres of mass
-    H (nv,)     Coriolis + gravity - passive (= qfrc_bias - qfrc_passive; tree.bias_force)
+    H (nv,)     Coriolis + gravity - passive (= qfrc_bias - qfrc_passive)
 Float32 or float64 follows the inputs. Hashable by identity (a static argument).
 """
 
@@ -30,9 +41,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model import spec
-from ..model.outputs import LegIndex, leg_vector
+from ..model.outputs import TARSUS_GUESS, LegIndex
 from ..model.tree import JaxOps as O
-from ..model.tree import Tree, bias_force, forward_kinematics
+from ..model.tree import Tree, quat_to_mat
 
 N_SOLE = 5
 N_ACH = 2
@@ -109,6 +120,113 @@ def select(pred, on_true, on_false):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
 
 
+_HI = jax.lax.Precision.HIGHEST
+
+
+def _bmm(A, B):
+    """Batched small matrix product (..., 3, 3) @ (..., 3, k) at full float32 precision."""
+    return jnp.einsum("...ij,...jk->...ik", A, B, precision=_HI)
+
+
+def _bmv(A, x):
+    return jnp.einsum("...ij,...j->...i", A, x, precision=_HI)
+
+
+def _rodrigues_consts(axis):
+    """(K, K^2) of a unit axis: R(th) = I + sin(th) K + (1 - cos(th)) K^2."""
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]], float)
+    return K, K @ K
+
+
+def _cross(a, b):
+    return jnp.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+
+
+def _lin3(c, s, one_minus_c):
+    """c[0] + s c[1] + (1 - cos) c[2] for constant stacks c (3, ...) and scalars (the Rodrigues form)."""
+    return c[0] + s * c[1] + one_minus_c * c[2]
+
+
+class _LegClosure:
+    """The undeflected leg (shin = heel spring = 0, tarsus closing the achilles rod) in closed form.
+
+    outputs.leg_vector solves the rod closure by Newton (the CasADi twin's definition). Here the
+    same closure is solved exactly: with the knee at angle k the heel-spring end moves on a circle
+    as the tarsus turns by t, so |p2(t) - p1| = L_achilles reads A cos t + B sin t = C, whose root
+    on the physical branch is t = atan2(B, A) + sign acos(C / |(A, B)|). Everything below is a
+    linear combination of constant vectors (precomputed in float64) with sin/cos of the knee,
+    tarsus and hip-pitch angles, so it vectorizes over both legs in a handful of fused kernels.
+    The branch sign is picked at construction by comparison with the Newton solution.
+    """
+
+    FIELDS = ("ot", "Mhpar", "Mhperp", "Mkxh", "Mfpar", "Mfperp", "Mkxf", "p1", "hperp2", "G", "khp", "sign")
+
+    def __init__(self, tree: Tree, leg: LegIndex):
+        from ..model.outputs import undeflected_tarsus
+        from ..model.tree import NumpyOps
+
+        t = tree
+        b = leg.body
+        if leg.thigh_site[0] != b["hip_pitch"] or leg.heel_site[0] != b["heel_spring"]:
+            raise ValueError("the achilles sites must sit on the hip-pitch and heel-spring bodies")
+        if t.parent[b["shin"]] != b["knee"] or t.parent[b["tarsus"]] != b["shin"] or t.parent[b["foot"]] != b["tarsus"]:
+            raise ValueError("leg chain must be hip pitch - knee - shin - tarsus - (heel spring, foot)")
+        K_k, K2_k = _rodrigues_consts(t.axis[b["knee"]])
+        Ak = np.stack([t.rot[b["knee"]], t.rot[b["knee"]] @ K_k, t.rot[b["knee"]] @ K2_k])  # R_knee(k) = lin3(Ak)
+        d_kt = t.pos[b["shin"]] + t.rot[b["shin"]] @ t.pos[b["tarsus"]]
+        ot = np.stack([t.pos[b["knee"]] + Ak[0] @ d_kt, Ak[1] @ d_kt, Ak[2] @ d_kt])  # tarsus origin
+        Mc = Ak @ (t.rot[b["shin"]] @ t.rot[b["tarsus"]])  # (3, 3, 3): tarsus frame before its joint
+        kt = t.axis[b["tarsus"]]
+        h = t.pos[b["heel_spring"]] + t.rot[b["heel_spring"]] @ leg.heel_site[1]  # rod end, tarsus frame
+        f = t.pos[b["foot"]]  # foot-pitch joint, tarsus frame
+        hpar, fpar = kt * (kt @ h), kt * (kt @ f)
+        self.c = {
+            "ot": ot, "p1": np.asarray(leg.thigh_site[1], float),
+            "Mhpar": Mc @ hpar, "Mhperp": Mc @ (h - hpar), "Mkxh": Mc @ np.cross(kt, h),
+            "Mfpar": Mc @ fpar, "Mfperp": Mc @ (f - fpar), "Mkxf": Mc @ np.cross(kt, f),
+            "hperp2": np.asarray((h - hpar) @ (h - hpar)),
+            "G": t.rot[b["hip_roll"]] @ t.rot[b["hip_yaw"]] @ t.rot[b["hip_pitch"]],  # hip roll = yaw = 0
+            "khp": t.axis[b["hip_pitch"]],
+        }
+        # branch: agree with the Newton solve (the twin's definition) over the knee's range
+        knees = np.linspace(-2.8, -0.95, 12)
+        newton = np.array([undeflected_tarsus(t, NumpyOps, leg, k) for k in knees])
+        errs = {}
+        for sgn in (1.0, -1.0):
+            self.c["sign"] = np.asarray(sgn)
+            errs[sgn] = np.abs(np.array([self.tarsus(np, self.c, k) for k in knees]) - newton).max()
+        self.c["sign"] = np.asarray(min(errs, key=errs.get))
+        if min(errs.values()) > 1e-9:
+            raise ValueError(f"closed-form tarsus disagrees with the Newton solve by {min(errs.values()):.2e} rad")
+
+    @staticmethod
+    def tarsus(xp, c, knee):
+        s, omc = xp.sin(knee), 1.0 - xp.cos(knee)
+        lin = lambda v: v[0] + s * v[1] + omc * v[2]  # noqa: E731
+        e0 = lin(c["ot"]) - c["p1"] + lin(c["Mhpar"])
+        e1, e2 = lin(c["Mhperp"]), lin(c["Mkxh"])
+        A, B = 2.0 * xp.sum(e0 * e1, -1), 2.0 * xp.sum(e0 * e2, -1)
+        C = spec.ACHILLES_LENGTH ** 2 - xp.sum(e0 * e0, -1) - c["hperp2"]
+        rho = xp.sqrt(A * A + B * B)
+        t = xp.arctan2(B, A) + c["sign"] * xp.arccos(xp.clip(C / rho, -1.0, 1.0))
+        guess = TARSUS_GUESS - knee  # the Newton solve's start: the root is taken within pi of it
+        return t + 2 * np.pi * xp.round((guess - t) / (2 * np.pi))
+
+    @classmethod
+    def psi(cls, c, hp, knee):
+        """psi = p_hip_pitch - p_foot_pitch of the undeflected leg in the pelvis frame (3,) (outputs.leg_vector)."""
+        t = cls.tarsus(jnp, c, knee)
+        s, omc = jnp.sin(knee), 1.0 - jnp.cos(knee)
+        lin = lambda v: v[0] + s * v[1] + omc * v[2]  # noqa: E731
+        r = lin(c["ot"]) + lin(c["Mfpar"]) + jnp.cos(t) * lin(c["Mfperp"]) + jnp.sin(t) * lin(c["Mkxf"])
+        k = c["khp"]  # foot-pitch joint in the hip-pitch frame, rotated by the hip pitch (Rodrigues)
+        rpar = k * jnp.sum(k * r)
+        Er = rpar + jnp.cos(hp) * (r - rpar) + jnp.sin(hp) * _cross(k, r)
+        return -jnp.sum(c["G"] * Er[None, :], -1)
+
+
 class NominalModel:
     """Pure functions of the controller's nominal model (tree constants are static NumPy)."""
 
@@ -128,8 +246,8 @@ class NominalModel:
         # hinge bodies 2.. and their dofs; ancestor mask anc[b, k]: hinge k moves body b
         self.hbody = np.arange(2, nb)
         hdof = [int(t.vadr[b]) for b in self.hbody]
-        if hdof != list(range(6, t.nv)):
-            raise ValueError("NominalModel expects the hinge dofs 6..nv-1 in body order")
+        if hdof != list(range(6, t.nv)) or [int(t.qadr[b]) for b in self.hbody] != list(range(7, t.nq)):
+            raise ValueError("NominalModel expects the hinge dofs 6..nv-1 (qpos 7..nq-1) in body order")
         self.hdof = slice(6, t.nv)
         anc = np.zeros((nb, len(self.hbody)))
         for b in range(2, nb):
@@ -141,6 +259,38 @@ class NominalModel:
         self.axis = t.axis[self.hbody]  # (nh, 3) body frame
         self.S_spring = np.zeros((N_SPRING, t.nv))
         self.S_spring[np.arange(N_SPRING), self.spring_dofs] = 1.0
+        # forward kinematics by tree levels: bodies of one depth are placed together
+        depth = np.zeros(nb, int)
+        for b in range(1, nb):
+            depth[b] = depth[t.parent[b]] + 1
+        self.levels = [np.flatnonzero(depth == d).astype(np.int32) for d in range(2, depth.max() + 1)]  # below the pelvis
+        prev = [np.array([1])] + self.levels[:-1]
+        self.level_parent = [np.array([int(np.flatnonzero(pv == t.parent[b])[0]) for b in lv], np.int32)
+                             for lv, pv in zip(self.levels, prev)]
+        order = np.concatenate([[1]] + self.levels)  # body of each row of the level-ordered stack
+        self.body_row = np.argsort(order).astype(np.int32)  # row of body b (b - 1 indexes bodies 1..)
+        rods = [_rodrigues_consts(t.axis[b]) for b in self.hbody]
+        self.Rrel_c = np.stack([np.stack([t.rot[b], t.rot[b] @ K, t.rot[b] @ K2]) for b, (K, K2) in zip(self.hbody, rods)], 1)
+        self.leg_c = {s: _LegClosure(t, self.legs[s]).c for s in spec.SIDES}
+        self.jy_index = {s: self._jy_index(s) for s in spec.SIDES}
+        self.q_dof = np.concatenate([np.zeros(6), np.ones(t.nv - 6)])  # dofs with a joint angle
+        self.qpos_of_dof = np.concatenate([np.zeros(6, int), np.arange(7, t.nq)]).astype(np.int32)
+
+    def _jy_index(self, st):
+        """(8, nv) int32: rows 0-7 of dy^a/dq as indices into the value vector of side_outputs,
+        [0, 1, E_b row 0 (3), E_b row 1 (3), d stance leg length/d(hp, knee) (2),
+        d swing leg (length, pitch)/d(hp, knee) (2 + 2)]."""
+        sw = spec.other(st)
+        v = spec.qvel_index
+        idx = np.zeros((8, self.nv), np.int32)
+        idx[0, 3:6], idx[1, 3:6] = (2, 3, 4), (5, 6, 7)
+        idx[2, v(st, "hip_yaw")] = 1
+        idx[3, [v(st, "hip_pitch"), v(st, "knee")]] = (8, 9)
+        idx[4, [v(sw, "hip_pitch"), v(sw, "knee")]] = (10, 11)
+        idx[5, [v(sw, "hip_pitch"), v(sw, "knee")]] = (12, 13)
+        idx[6, v(sw, "hip_roll")] = 1
+        idx[7, v(sw, "hip_yaw")] = 1
+        return idx
 
     @classmethod
     def from_mjmodel(cls, m) -> "NominalModel":
@@ -150,84 +300,94 @@ class NominalModel:
 
     # ------------------------------------------------------------ geometry
     def _frames(self, qpos):
-        R, p = forward_kinematics(self.tree, O, qpos)
-        R = jnp.stack(R[1:])  # (nb-1, 3, 3) bodies 1.. (pelvis first)
-        p = jnp.stack(p[1:])
-        return R, p
+        """World rotations (nb-1, 3, 3) and origins (nb-1, 3) of bodies 1.. (row b - 1), level by level."""
+        dt = qpos.dtype
+        R0 = quat_to_mat(O, [qpos[3], qpos[4], qpos[5], qpos[6]])
+        th = qpos[7:]
+        Rrel = _lin3(jnp.asarray(self.Rrel_c, dt), jnp.sin(th)[:, None, None], (1.0 - jnp.cos(th))[:, None, None])
+        pos = jnp.asarray(self.tree.pos, dt)
+        Rs, ps = [R0[None]], [qpos[None, 0:3]]
+        for lv, par in zip(self.levels, self.level_parent):
+            Rp, pp = Rs[-1][par], ps[-1][par]
+            Rs.append(_bmm(Rp, Rrel[lv - 2]))
+            ps.append(pp + _bmv(Rp, pos[lv]))
+        return jnp.concatenate(Rs)[self.body_row], jnp.concatenate(ps)[self.body_row]
 
     def _hinges(self, R, p):
         """World axes a (nh, 3) and joint origins (nh, 3) of the hinges."""
-        Rh, ph = R[1:], p[1:]
-        a = jnp.einsum("hij,hj->hi", Rh, jnp.asarray(self.axis, R.dtype))
-        return a, ph
+        return _bmv(R[1:], jnp.asarray(self.axis, R.dtype)), p[1:]
 
-    def _point_jac(self, R, p, a, ph, x, body):
-        """Translational Jacobian (3, nv) of world point x (3,) fixed on `body` (static int)."""
-        r = x - p[0]
-        cols_h = jnp.cross(a, x[None, :] - ph) * jnp.asarray(self.anc[body], x.dtype)[:, None]  # (nh, 3)
-        J = jnp.zeros((3, self.nv), x.dtype)
-        J = J.at[:, 0:3].set(jnp.eye(3, dtype=x.dtype))
-        J = J.at[:, 3:6].set(-_skew(r) @ R[0])
-        return J.at[:, self.hdof].set(cols_h.T)
+    def _point_jacs(self, R, p, a, ph, X, bodies):
+        """Translational Jacobians (n, 3, nv) of world points X (n, 3) fixed on `bodies` (static ints)."""
+        dt = X.dtype
+        n = X.shape[0]
+        cols_h = _cross(a[None], X[:, None, :] - ph[None]) * jnp.asarray(self.anc[np.asarray(bodies)], dt)[..., None]
+        return jnp.concatenate([jnp.broadcast_to(jnp.eye(3, dtype=dt), (n, 3, 3)), -_bmm(_skew(X - p[0]), R[0][None]),
+                                jnp.swapaxes(cols_h, 1, 2)], axis=2)
 
-    def _rot_jac(self, R, a, body, dtype):
-        """Rotational Jacobian (3, nv) (world angular velocity) of `body`."""
-        J = jnp.zeros((3, self.nv), dtype)
-        J = J.at[:, 3:6].set(R[0])
-        return J.at[:, self.hdof].set((a * jnp.asarray(self.anc[body], dtype)[:, None]).T)
+    def _rot_jacs(self, R, a, bodies):
+        """Rotational Jacobians (n, 3, nv) (world angular velocity) of `bodies`."""
+        dt = R.dtype
+        anc = jnp.asarray(self.anc[np.asarray(bodies)], dt)  # (n, nh)
+        n = anc.shape[0]
+        return jnp.concatenate([jnp.zeros((n, 3, 3), dt), jnp.broadcast_to(R[0], (n, 3, 3)),
+                                jnp.swapaxes(a[None] * anc[..., None], 1, 2)], axis=2)
 
-    def _site(self, R, p, name):
-        b, sp, sr = self.tree.sites[name]
-        return b, p[b - 1] + R[b - 1] @ jnp.asarray(sp, p.dtype), R[b - 1] @ jnp.asarray(sr, p.dtype)
+    def _sites(self, R, p, names):
+        """World positions (n, 3) and rotations (n, 3, 3) of sites, and their bodies."""
+        bodies = [self.tree.sites[n][0] for n in names]
+        rows = (np.asarray(bodies) - 1).astype(np.int32)
+        sp = jnp.asarray(np.stack([self.tree.sites[n][1] for n in names]), p.dtype)
+        sr = jnp.asarray(np.stack([self.tree.sites[n][2] for n in names]), p.dtype)
+        return p[rows] + _bmv(R[rows], sp), _bmm(R[rows], sr), bodies
+
+    def _leg_geometry(self, qpos):
+        """Per leg (left, right): (length, pitch) of the undeflected leg (2, 2) and d/d(hip pitch, knee) (2, 2, 2)."""
+        dt = qpos.dtype
+        c = {k: jnp.asarray(np.stack([self.leg_c[s][k] for s in spec.SIDES]), dt) for k in _LegClosure.FIELDS}
+        hk = jnp.stack([jnp.stack([qpos[self.legs[s].q["hip_pitch"]], qpos[self.legs[s].q["knee"]]]) for s in spec.SIDES])
+
+        def f(c, x):
+            psi = _LegClosure.psi(c, x[0], x[1])
+            return jnp.stack([jnp.sqrt(jnp.sum(psi * psi)), jnp.arctan2(psi[0], psi[2])])
+
+        def val_jac(c, x):
+            jac, val = jax.jacfwd(lambda x: (f(c, x),) * 2, has_aux=True)(x)
+            return val, jac
+
+        return jax.vmap(val_jac)(c, hk)
 
     # ------------------------------------------------------------ per-side pieces
-    def _leg_geometry(self, qpos, side):
-        """(length, pitch) of the undeflected leg and their gradients w.r.t. (hip pitch, knee)."""
-        leg = self.legs[side]
-        ihp, ik = leg.q["hip_pitch"], leg.q["knee"]
-
-        def f(hk):
-            q = qpos.at[ihp].set(hk[0]).at[ik].set(hk[1])
-            psi = leg_vector(self.tree, O, q, leg)
-            return jnp.stack([jnp.sqrt(jnp.dot(psi, psi)), jnp.arctan2(psi[0], psi[2])])
-
-        hk = jnp.stack([qpos[ihp], qpos[ik]])
-        jac, val = jax.jacfwd(lambda x: (f(x),) * 2, has_aux=True)(hk)
-        return val, jac  # (2,), (2, 2) [d(len, pitch)/d(hp, knee)]
-
     def kinematics(self, qpos, stance_right) -> Kinematics:
         """Outputs, their Jacobian and the constraint Jacobian for the stance side (traced bool ok)."""
         kl, kr = self.kinematics_both(qpos)
         return select(stance_right, kr, kl)
 
-    def kinematics_both(self, qpos) -> tuple[Kinematics, Kinematics]:
+    def kinematics_both(self, qpos, frames=None) -> tuple[Kinematics, Kinematics]:
         """(Kinematics for left stance, for right stance) from one kinematics pass."""
         dt = qpos.dtype
         nv = self.nv
-        R, p = self._frames(qpos)
+        R, p = self._frames(qpos) if frames is None else frames
         a, ph = self._hinges(R, p)
         yaw_b, pitch_b, roll_b = _yaw_pitch_roll(R[0])
         E_b = _euler_rate_rows(yaw_b, pitch_b) @ R[0]  # (3, 3) d(roll, pitch, yaw)/d(omega_body)
 
-        sole, sole_rows, legs = {}, {}, {}
-        for side in spec.SIDES:
-            b, x, Rs = self._site(R, p, f"{side}_sole")
-            yaw_s, pitch_s, _ = _yaw_pitch_roll(Rs)
-            Jp = self._point_jac(R, p, a, ph, x, b)
-            Jr = self._rot_jac(R, a, b, dt)
+        names = [f"{s}_{n}" for n in ("sole", "thigh_connector", "heel_spring_end", "toe", "heel") for s in spec.SIDES]
+        X, RS, bodies = self._sites(R, p, names)
+        Jp = self._point_jacs(R, p, a, ph, X[:6], bodies[:6])  # soles L, R; connectors L, R; rod ends L, R
+        Jr = self._rot_jacs(R, a, bodies[:2])
+        sole, sole_rows = {}, {}
+        for i, side in enumerate(spec.SIDES):
+            yaw_s, pitch_s, _ = _yaw_pitch_roll(RS[i])
             E_s = _euler_rate_rows(yaw_s, pitch_s)
-            sole[side] = (x, yaw_s, pitch_s)
-            sole_rows[side] = (jnp.concatenate([Jp, E_s[1:3] @ Jr], axis=0), E_s[1] @ Jr, E_s[0:1] @ Jr)
-            legs[side] = self._leg_geometry(qpos, side)
+            sole[side] = (X[i], yaw_s, pitch_s)
+            sole_rows[side] = (jnp.concatenate([Jp[i], E_s[1:3] @ Jr[i]], axis=0), E_s[1] @ Jr[i], E_s[0:1] @ Jr[i])
+        (vals, grads) = self._leg_geometry(qpos)
+        legs = {s: (vals[i], grads[i]) for i, s in enumerate(spec.SIDES)}
 
-        ach_rows = []
-        for side in spec.SIDES:
-            b1, x1, _ = self._site(R, p, f"{side}_thigh_connector")
-            b2, x2, _ = self._site(R, p, f"{side}_heel_spring_end")
-            e = x1 - x2
-            d = jnp.sqrt(jnp.dot(e, e))
-            ach_rows.append((e / d) @ (self._point_jac(R, p, a, ph, x1, b1) - self._point_jac(R, p, a, ph, x2, b2)))
-        J_ach = jnp.stack(ach_rows)
+        e = X[2:4] - X[4:6]  # rods: thigh connector - heel spring end, (2, 3)
+        u = e / jnp.sqrt(jnp.sum(e * e, -1, keepdims=True))
+        J_ach = jnp.einsum("ri,rin->rn", u, Jp[2:4] - Jp[4:6], precision=_HI)
 
         def side_outputs(st):
             sw = spec.other(st)
@@ -237,21 +397,12 @@ class NominalModel:
             q = lambda leg, j: qpos[leg.q[j]]  # noqa: E731
             y = jnp.stack([roll_b, pitch_b, q(Lst, "hip_yaw"), ll_st, ll_sw, lp_sw,
                            q(Lsw, "hip_roll"), q(Lsw, "hip_yaw"), sole[sw][2]])
-            J = jnp.zeros((9, nv), dt)
-            J = J.at[0, 3:6].set(E_b[0]).at[1, 3:6].set(E_b[1])
-            J = J.at[2, spec.qvel_index(st, "hip_yaw")].set(1.0)
-            hp_st, k_st = spec.qvel_index(st, "hip_pitch"), spec.qvel_index(st, "knee")
-            hp_sw, k_sw = spec.qvel_index(sw, "hip_pitch"), spec.qvel_index(sw, "knee")
-            J = J.at[3, hp_st].set(G_st[0, 0]).at[3, k_st].set(G_st[0, 1])
-            J = J.at[4, hp_sw].set(G_sw[0, 0]).at[4, k_sw].set(G_sw[0, 1])
-            J = J.at[5, hp_sw].set(G_sw[1, 0]).at[5, k_sw].set(G_sw[1, 1])
-            J = J.at[6, spec.qvel_index(sw, "hip_roll")].set(1.0)
-            J = J.at[7, spec.qvel_index(sw, "hip_yaw")].set(1.0)
-            J = J.at[8].set(sole_rows[sw][1])
+            vals = jnp.concatenate([jnp.zeros(1, dt), jnp.ones(1, dt), E_b[0], E_b[1], G_st[0], G_sw[0], G_sw[1]])
+            J = jnp.concatenate([vals[self.jy_index[st]], sole_rows[sw][1][None]], axis=0)  # one gather
             return y, J
 
         S = jnp.asarray(self.S_spring, dt)
-        low = {s: jnp.minimum(self._site(R, p, f"{s}_toe")[1][2], self._site(R, p, f"{s}_heel")[1][2]) for s in spec.SIDES}
+        low = {s: jnp.minimum(X[6 + i][2], X[8 + i][2]) for i, s in enumerate(spec.SIDES)}
 
         def kin(st):
             sw = spec.other(st)
@@ -264,31 +415,69 @@ class NominalModel:
         return kin("left"), kin("right")
 
     # ------------------------------------------------------------ dynamics
-    def mass_matrix(self, qpos):
+    def _com_jacobians(self, R, p):
+        t = self.tree
+        dt = R.dtype
+        a, ph = self._hinges(R, p)
+        com = p + _bmv(R, jnp.asarray(t.com[1:], dt))  # (nb-1, 3)
+        bodies = list(range(1, t.nbody))
+        return com, self._point_jacs(R, p, a, ph, com, bodies), self._rot_jacs(R, a, bodies), a, ph
+
+    def mass_matrix(self, qpos, frames=None):
         """D(q) (nv, nv) incl. armature (= mj_fullM), by sum over bodies of their COM Jacobians."""
+        R, p = self._frames(qpos) if frames is None else frames
+        return self.dynamics(qpos, jnp.zeros(self.nv, qpos.dtype), (R, p))[0]
+
+    def bias(self, qpos, qvel, frames=None):
+        """H(q, qd) (nv,) = qfrc_bias - qfrc_passive."""
+        return self.dynamics(qpos, qvel, frames)[1]
+
+    def dynamics(self, qpos, qvel, frames=None):
+        """(D (nv, nv), H (nv,)) from the bodies' COM Jacobians, vectorized over bodies.
+
+        D = sum_b m_b Jv_b^T Jv_b + Jw_b^T I_b Jw_b + diag(armature)  (= mj_fullM)
+        H = sum_b Jv_b^T m_b (a_b - g) + Jw_b^T (I_b alpha_b + w_b x I_b w_b) - qfrc_passive
+        with a_b, alpha_b the COM and angular accelerations at qdd = 0 (the Jdot qd terms):
+            alpha_b = sum_{j in anc(b)} (w_j x a_j) qd_j
+            a_b = w_0 x (v_b - v_0) + sum_{j in anc(b)} [(w_j x a_j) x (c_b - p_j) + a_j x (v_b - pdot_j)] qd_j
+        (w_0: pelvis angular velocity in the world, v_0 = qd[0:3]; a_j, p_j: world axis and origin of
+        hinge j). Replaces the body-by-body recursive Newton-Euler of tree.rnea on the fast path:
+        the same numbers (tests/test_control_model.py: vs mj_fullM and qfrc_bias - qfrc_passive).
+        """
         t = self.tree
         dt = qpos.dtype
-        R, p = self._frames(qpos)
-        a, ph = self._hinges(R, p)
-        com = p + jnp.einsum("bij,bj->bi", R, jnp.asarray(t.com[1:], dt))  # (nb-1, 3)
-        anc = jnp.asarray(self.anc[1:], dt)  # (nb-1, nh)
-        cols_h = jnp.cross(a[None], com[:, None, :] - ph[None]) * anc[..., None]  # (nb-1, nh, 3)
-        nb1 = com.shape[0]
-        Jv = jnp.zeros((nb1, 3, self.nv), dt)
-        Jv = Jv.at[:, :, 0:3].set(jnp.eye(3, dtype=dt))
-        Jv = Jv.at[:, :, 3:6].set(-_skew(com - p[0]) @ R[0])
-        Jv = Jv.at[:, :, self.hdof].set(jnp.swapaxes(cols_h, 1, 2))
-        Jw = jnp.zeros((nb1, 3, self.nv), dt)
-        Jw = Jw.at[:, :, 3:6].set(jnp.broadcast_to(R[0], (nb1, 3, 3)))
-        Jw = Jw.at[:, :, self.hdof].set(jnp.swapaxes(a[None] * anc[..., None], 1, 2))
-        Iw = R @ jnp.asarray(t.inertia[1:], dt) @ jnp.swapaxes(R, 1, 2)
+        R, p = self._frames(qpos) if frames is None else frames
+        com, Jv, Jw, a, ph = self._com_jacobians(R, p)
+        Iw = _bmm(_bmm(R, jnp.asarray(t.inertia[1:], dt)), jnp.swapaxes(R, 1, 2))
         m = jnp.asarray(t.mass[1:], dt)
-        D = jnp.einsum("b,bin,bim->nm", m, Jv, Jv) + jnp.einsum("bin,bij,bjm->nm", Jw, Iw, Jw)
-        return D + jnp.diag(jnp.asarray(t.armature, dt))
+        D = (jnp.einsum("b,bin,bim->nm", m, Jv, Jv, precision=_HI)
+             + jnp.einsum("bin,bij,bjm->nm", Jw, Iw, Jw, precision=_HI)) + jnp.diag(jnp.asarray(t.armature, dt))
+        # velocities
+        v_c = jnp.einsum("bin,n->bi", Jv, qvel, precision=_HI)  # COM velocities (nb-1, 3)
+        w = jnp.einsum("bin,n->bi", Jw, qvel, precision=_HI)  # body angular velocities (nb-1, 3)
+        Jph = self._point_jacs(R, p, a, ph, ph, list(self.hbody))
+        v_ph = jnp.einsum("bin,n->bi", Jph, qvel, precision=_HI)  # joint origin velocities (nh, 3)
+        qh = qvel[6:]
+        wa = _cross(w[1:], a) * qh[:, None]  # (w_j x a_j) qd_j  (nh, 3)
+        anc = jnp.asarray(self.anc[1:], dt)  # (nb-1, nh)
+        alpha = anc @ wa
+        terms = _cross(wa[None], com[:, None] - ph[None]) + _cross(a[None], v_c[:, None] - v_ph[None]) * qh[None, :, None]
+        acc = _cross(w[0], v_c - qvel[None, 0:3]) + jnp.sum(terms * anc[..., None], axis=1)
+        f = m[:, None] * (acc - jnp.asarray(t.gravity, dt))
+        Iww = _bmv(Iw, w)
+        n = _bmv(Iw, alpha) + _cross(w, Iww)
+        H = jnp.einsum("bin,bi->n", Jv, f, precision=_HI) + jnp.einsum("bin,bi->n", Jw, n, precision=_HI)
+        qd = qpos[self.qpos_of_dof] * jnp.asarray(self.q_dof, dt)
+        passive = (-jnp.asarray(t.stiffness, dt) * (qd - jnp.asarray(t.springref, dt) * jnp.asarray(self.q_dof, dt))
+                   - jnp.asarray(t.damping, dt) * qvel)
+        return D, H - passive
 
-    def bias(self, qpos, qvel):
-        """H(q, qd) (nv,) = qfrc_bias - qfrc_passive."""
-        return bias_force(self.tree, O, qpos, qvel)
+    def evaluate(self, qpos, qvel):
+        """(left-stance Kinematics, right-stance Kinematics, D, H) from one forward-kinematics pass."""
+        fr = self._frames(qpos)
+        kl, kr = self.kinematics_both(qpos, fr)
+        D, H = self.dynamics(qpos, qvel, fr)
+        return kl, kr, D, H
 
     def B(self, dtype=jnp.float32):
         """(nv, nu) actuation matrix (gear ratios)."""
