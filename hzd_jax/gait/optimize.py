@@ -49,6 +49,9 @@ WARM_IPOPT = {
     "ipopt.warm_start_slack_bound_push": 1e-6,
 }
 
+#: CasADi (not IPOPT) options solve_gait passes through from its `options`
+SOLVER_OPTIONS = ("expand", "calc_lam_p")
+
 #: vx, vy beyond these are refused before any solve [m/s]
 SPEED_LIMIT = 5.0
 
@@ -63,13 +66,34 @@ def _walking_model():
     return m, WalkingModel(Twin(tree_from_mjmodel(m)))
 
 
+@functools.lru_cache(maxsize=4)
+def _problem(symmetric: bool, opts: ProblemOptions, expand: bool):
+    """The NLP of one structure and a dict for its derivative functions (filled by the first solver)."""
+    m, wm = _walking_model()
+    prob = build_problem(wm, symmetric, opts, m.jnt_range[1:].copy(), m.actuator_ctrlrange[:, 1].copy())
+    return prob, {}
+
+
+#: the derivative functions one solver built, handed to the next solver of the same structure
+_DERIVATIVES = (("hess_lag", "nlp_hess_l"), ("jac_g", "nlp_jac_g"), ("grad_f", "nlp_grad_f"))
+
+
 @functools.lru_cache(maxsize=8)
 def _solver(symmetric: bool, opts: ProblemOptions, ipopt_key: tuple):
-    """The NLP and its IPOPT solver for one structure, built once per process (vx, vy are parameters)."""
-    m, wm = _walking_model()
-    jr = m.jnt_range[1:].copy()
-    prob = build_problem(wm, symmetric, opts, jr, m.actuator_ctrlrange[:, 1].copy())
-    solver = ca.nlpsol("hzd", "ipopt", prob.nlp, dict(ipopt_key))
+    """The NLP and its IPOPT solver for one structure, built once per process (vx, vy are parameters).
+
+    Building the exact Hessian and the constraint Jacobian of the expanded graph is most of the
+    build (~50 s of ~60 s for two domains, measured); solvers of the same structure that differ in
+    IPOPT options only (the cold and the warm-start solver) share those functions.
+    """
+    sopts = dict(ipopt_key)
+    exact = sopts.get("ipopt.hessian_approximation", "exact") == "exact"
+    prob, derivs = _problem(symmetric, opts, bool(sopts.get("expand", True)))
+    shared = {k: derivs[k] for k, _ in _DERIVATIVES if k in derivs and (exact or k != "hess_lag")}
+    solver = ca.nlpsol("hzd", "ipopt", prob.nlp, {**sopts, **shared})
+    for k, name in _DERIVATIVES:
+        if k not in derivs and solver.has_function(name):
+            derivs[k] = solver.get_function(name)
     return prob, solver
 
 
@@ -116,7 +140,6 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
     options = dict(options or {})
     popts = ProblemOptions(**{k: v for k, v in options.items() if k in ProblemOptions.__dataclass_fields__})
     ipopt = dict(IPOPT_DEFAULTS)
-    ipopt.update({k: v for k, v in options.items() if k.startswith("ipopt.") or k == "expand"})
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     symmetric = float(vy) == 0.0
     duals = None
@@ -126,9 +149,11 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
                 and ex.get("nlp_version") == NLP_VERSION):
             duals = (np.asarray(ex["x"]), np.asarray(ex["lam_x"]), np.asarray(ex["lam_g"]))
             ipopt.update(WARM_IPOPT)
-    t0 = time.perf_counter()
+    # the caller's options last: they may also change the warm-start settings
+    ipopt.update({k: v for k, v in options.items() if k.startswith("ipopt.") or k in SOLVER_OPTIONS})
+    t0, c0 = time.perf_counter(), time.process_time()
     prob, solver = _solver(symmetric, popts, tuple(sorted(ipopt.items())))
-    t_build = time.perf_counter() - t0
+    t_build, c_build = time.perf_counter() - t0, time.process_time() - c0
     m, wm = _walking_model()
     N = popts.nodes
     if warm_start is not None:
@@ -143,9 +168,9 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
     if duals is not None:  # same structure: start from the neighbour's primal and dual solution
         x0 = np.clip(duals[0], lbx, ubx)
         kw = {"lam_x0": duals[1], "lam_g0": duals[2]}
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     sol = solver(x0=x0, p=[vx, vy], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kw)
-    t_solve = time.perf_counter() - t1
+    t_solve, c_solve = time.perf_counter() - t1, time.process_time() - c1
     st = solver.stats()
     x = np.asarray(sol["x"]).ravel()
     g = np.asarray(sol["g"]).ravel()
@@ -157,9 +182,14 @@ def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, optio
         "iterations": int(st["iter_count"]),
         "objective": float(sol["f"]),
         "seconds": t_solve,
+        "cpu_seconds": c_solve,  # this process's CPU time in the solve (less sensitive to a shared machine)
         "build_seconds": t_build,
+        "build_cpu_seconds": c_build,
         "max_constraint_violation": float(max(max(viol.values()), bound_viol)),
         "violation_by_group": viol,
+        # where the solve's time went: CasADi's wall and CPU time per NLP function (all calls); the
+        # rest of `seconds` is IPOPT itself, mostly the linear solver
+        "timing": {k[2:]: float(v) for k, v in st.items() if k.startswith(("t_wall_", "t_proc_"))},
     }
     rec = extract_record(prob, wm, m, x, stats, vx, vy)
     rec.meta["solver_extra"].update(symmetric=symmetric, nodes=popts.nodes, nlp_version=NLP_VERSION, x=x.tolist(),
