@@ -6,10 +6,20 @@
     u_ff = (S_u Q^T B)^+ S_u Q^T [D qdd^d + H]  (20)
 
 S_u Q^T B is (nv - k, nu); with the 11 constraints of Sec. IV-A and the 22-dof
-model it is 11 x 10, so (20) is a least-squares solve, done here by a second
-(thin) QR instead of an SVD pseudo-inverse (same solution at full column rank).
-The constraint wrench follows from the constrained rows:
+model it is 11 x 10, so (20) is a least-squares solve. The constraint wrench is
     lambda = R^-1 Q_c^T (D qdd + H - B u).
+
+How it is computed: one Householder QR (LAPACK/cuSOLVER geqrf) of the augmented
+matrix M = [J^T | B | D qdd + H]. Its first k reflectors are eq. 17's Q^T (they
+triangularize J^T and carry Q^T into the other columns); the next nu reflectors
+are the QR of S_u Q^T B, the least-squares solve of eq. 20; the last column then
+holds the reflected right-hand side. So with R_M = qr(M, mode="r"),
+    R_M[:k+nu, :k+nu] [lambda; u] = R_M[:k+nu, k+nu]
+is one back substitution for both, and Q is never formed. These are exactly the
+numbers of eq. 17-20 (the least squares over the null space, lambda from the
+constrained rows). Why not two QRs with explicit Q factors: forming Q
+(orgqr / householder_product) was 1.3 ms of the 3.5 ms control step for 16384
+robots on an H100 (benchmarks/controller_profile.py).
 Pure functions of arrays; float32 or float64 follows the inputs; matmuls at
 HIGHEST precision (TF32 on GPUs would spoil the decomposition, PITFALLS.md).
 """
@@ -32,22 +42,20 @@ def feedforward(D, H, B, J, qdd):
 
     u_ff in the units of B's columns (motor torque when B holds the gear ratios).
     """
-    k = J.shape[0]
-    Q, R = jnp.linalg.qr(J.T, mode="complete")  # (nv, nv), (nv, k)
-    Qc, Qu = Q[:, :k], Q[:, k:]
+    k, nu = J.shape[0], B.shape[1]
+    n = k + nu
     rhs = _mm(D, qdd) + H
-    A = _mm(Qu.T, B)  # S_u Q^T B  (nv-k, nu)
-    b = _mm(Qu.T, rhs)
-    Qa, Ra = jnp.linalg.qr(A)  # thin: (nv-k, nu), (nu, nu)
-    u = solve_triangular(Ra, _mm(Qa.T, b), lower=False)
-    lam = solve_triangular(R[:k], _mm(Qc.T, rhs - _mm(B, u)), lower=False)
-    return u, lam
+    R = jnp.linalg.qr(jnp.concatenate([J.T, B, rhs[:, None]], axis=1), mode="r")
+    sol = solve_triangular(R[:n, :n], R[:n, n], lower=False)
+    return sol[k:], sol[:k]
 
 
 def min_norm_solve(A, b):
-    """pinv(A) b for a wide A (m, n), m <= n, of full row rank, by QR of A^T (the minimum-norm solution)."""
-    Q, R = jnp.linalg.qr(A.T)  # (n, m), (m, m)
-    return _mm(Q, solve_triangular(R.T, b, lower=True))
+    """pinv(A) b for a wide A (m, n), m <= n, of full row rank: x = A^T w with R^T R w = b, R from qr(A^T)
+    (A A^T = R^T R; the semi-normal equations of the minimum-norm problem, no Q formed)."""
+    R = jnp.linalg.qr(A.T, mode="r")[: A.shape[0]]  # (m, m)
+    w = solve_triangular(R, solve_triangular(R.T, b, lower=True), lower=False)
+    return _mm(A.T, w)
 
 
 __all__ = ["feedforward", "min_norm_solve"]
