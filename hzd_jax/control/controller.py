@@ -83,6 +83,16 @@ PAPER_DECAY = 0.9995
 # for K~d,y = 0 / 0.05 / 0.15); with these values 6 of 7 commands walk 20 s (all but vx = 1.0 m/s).
 FP_KP = (0.10, 0.15)
 FP_KD = (0.15, 0.15)
+#: Touch-down: the swing foot's lowest point at or below the stance foot's lowest point [m] (the paper gives
+# no rule). With 0.01 m the step ended while the swing foot was still ~1 cm in the air (planned touch-down
+# tau = 1, detected at tau 0.93 at 1.0 m/s); the new swing leg lifted off before the new stance foot was on
+# the ground, both feet were off the ground for ~10-20 ms and the new stance foot landed on its heel and
+# rolled (measured, experiments/results/walk_diagnosis_forward_1.0.md).
+IMPACT_HEIGHT = 0.0
+#: Stance-foot torque bound as a fraction of eq. 4's limit (l/2) lambda_z (the paper's controller gives no
+# bound; the gaits keep |M_y| <= 0.5 (l/2) F_z at the nodes). 1.0 let the passive stance foot roll onto
+# its toe or heel sphere at 1.0 m/s; see FOOT_MOMENT_CAP in the diagnosis note.
+FOOT_MOMENT_CAP = 0.7
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
@@ -156,8 +166,8 @@ class Params:
         return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
                    fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
-                   impact_height=a(0.01), impact_tau_min=a(0.5), tau_max=a(1.0),
-                   stance_foot_pd=a(0.0), foot_moment_cap=a(1.0))
+                   impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
+                   stance_foot_pd=a(0.0), foot_moment_cap=a(FOOT_MOMENT_CAP))
 
 
 @_pytree

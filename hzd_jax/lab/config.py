@@ -176,11 +176,11 @@ class WalkingControllerConfig(_Strict):
     acc_kv: _Pair = (0.80, 0.60)
     acc_ki: _Pair = (1.90, 0.0)
     acc_decay: float = Field(0.9995, ge=0, le=1)
-    impact_height: float = Field(0.01, ge=-0.1, le=0.2)
+    impact_height: float = Field(0.0, ge=-0.1, le=0.2)  # = controller.IMPACT_HEIGHT
     impact_tau_min: float = Field(0.5, ge=0, le=1)
     tau_max: float = Field(1.0, gt=0, le=3)
     stance_foot_pd: bool = False
-    foot_moment_cap: float = Field(1.0, ge=0, le=1)
+    foot_moment_cap: float = Field(0.7, ge=0, le=1)  # = controller.FOOT_MOMENT_CAP
 
 
 #: The controller union (discriminated by `kind`).
