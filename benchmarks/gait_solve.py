@@ -5,7 +5,10 @@
 
 Each configuration builds its solver once (build time reported apart), solves (0, 0) cold,
 then (0.1, 0) and (0.2, 0) warm-started from the previous gait. Run one benchmark at a
-time: IPOPT/MUMPS is single-threaded (OMP_NUM_THREADS=1), the numbers are wall times.
+time: IPOPT/MUMPS is single-threaded (OMP_NUM_THREADS=1), the numbers are wall times (and
+`solve_cpu_s`, the process's CPU time, which a shared machine disturbs less).
+For the settings compared case by case (linear solver, ordering, mu strategy, warm-start pushes)
+see benchmarks/gait_options.py.
 """
 
 from __future__ import annotations
@@ -15,6 +18,10 @@ import os
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# SPRAL's documentation asks for these before the OpenMP runtime starts (IPOPT 3.14.19 in the
+# casadi 3.7 wheel ran SPRAL without them too, with no warning: checked on a small NLP)
+os.environ.setdefault("OMP_CANCELLATION", "TRUE")
+os.environ.setdefault("OMP_PROC_BIND", "TRUE")
 
 CONFIGS = {
     "default": {},
@@ -37,6 +44,7 @@ def run(name: str, opts: dict) -> dict:
         s = rec.stats
         rows.append({"vx": vx, "start": "cold" if prev is None else "warm", "success": s["success"],
                      "status": s["status"], "iterations": s["iterations"], "solve_s": s["seconds"],
+                     "solve_cpu_s": s.get("cpu_seconds"), "build_cpu_s": s.get("build_cpu_seconds"),
                      "build_s": s["build_seconds"], "wall_s": wall, "objective": s["objective"],
                      "max_constraint_violation": s["max_constraint_violation"]})
         print(name, rows[-1], flush=True)
