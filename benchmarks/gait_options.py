@@ -11,8 +11,9 @@ Each solve records iterations, status, IPOPT wall seconds, the wall time per NLP
 Solver builds are reported apart: one process builds one solver per (structure, configuration);
 configurations of one structure share the derivative functions (optimize._solver).
 
-SPRAL needs OMP_CANCELLATION=TRUE and OMP_PROC_BIND=TRUE in the environment before the OpenMP
-runtime starts (IPOPT refuses to run SPRAL otherwise); they are set here for every configuration.
+SPRAL's documentation asks for OMP_CANCELLATION=TRUE and OMP_PROC_BIND=TRUE before the OpenMP
+runtime starts (IPOPT 3.14.19 of the casadi wheel ran it without them too, with no warning);
+they are set here for every configuration, with OMP_NUM_THREADS=1.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ CONFIGS = {
     "mu_init1e-3": {"ipopt.mu_init": 1e-3},
     "mu_init1e-7": {"ipopt.mu_init": 1e-7},
     "no_lam_p": {"calc_lam_p": False},
+    "metis_monotone": {"ipopt.mumps_pivot_order": 5, "ipopt.mu_strategy": "monotone"},
+    "metis_mu_min1e-9": {"ipopt.mumps_pivot_order": 5, "ipopt.mu_min": 1e-9},
+    "metis_lbfgs": {"ipopt.mumps_pivot_order": 5, "ipopt.hessian_approximation": "limited-memory"},
 }
 
 # (seed file under gaits/single, target vx, target vy): 0.1 m/s from the seed
@@ -133,7 +137,10 @@ def main() -> None:
                omp={k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OMP_CANCELLATION", "OMP_PROC_BIND")})
     t = time.perf_counter()
     rows = run_warm(a.structure, a.configs, a.repeat) if a.mode == "warm" else run_cold(a.configs)
+    from hzd_jax.gait import optimize
+
     res = {"benchmark": f"gait_options_{a.mode}", "env": env, "configs": {c: CONFIGS[c] for c in a.configs},
+           "ipopt_defaults": optimize.IPOPT_DEFAULTS, "warm_ipopt": optimize.WARM_IPOPT,
            "wall_s": time.perf_counter() - t, "load_end": os.getloadavg(), "rows": rows}
     if a.mode == "warm":
         res["summary"] = {st: summarize([x for x in rows if x["structure"] == st], a.configs) for st in a.structure}
