@@ -44,3 +44,24 @@ def write(result: dict, out: str | Path) -> Path:
     tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     tmp.replace(out)
     return out
+
+
+def time_jit(fn, args, reps: int, blocks: int = 1) -> dict:
+    """Compile time of jax.jit(fn) at args (lower().compile()) and the run time per call [us]:
+    the best over `blocks` blocks of `reps` calls (blocks > 1 on shared machines)."""
+    import time
+
+    import jax
+
+    t0 = time.perf_counter()
+    c = jax.jit(fn).lower(*args).compile()
+    t1 = time.perf_counter()
+    jax.block_until_ready(c(*args))
+    best = float("inf")
+    for _ in range(blocks):
+        t2 = time.perf_counter()
+        for _ in range(reps):
+            r = c(*args)
+        jax.block_until_ready(r)
+        best = min(best, (time.perf_counter() - t2) / reps)
+    return {"compile_s": t1 - t0, "run_us": best * 1e6}

@@ -14,27 +14,11 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
-import time
 
 os.environ.setdefault(
     "XLA_FLAGS",
     "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
 )
-
-
-def _time(fn, args, reps):
-    import jax
-
-    t0 = time.perf_counter()
-    c = jax.jit(fn).lower(*args).compile()
-    t1 = time.perf_counter()
-    jax.block_until_ready(c(*args))
-    t2 = time.perf_counter()
-    for _ in range(reps):
-        r = c(*args)
-    jax.block_until_ready(r)
-    t3 = time.perf_counter()
-    return {"compile_s": t1 - t0, "run_us": (t3 - t2) / reps * 1e6}
 
 
 def main(argv=None) -> dict:
@@ -43,7 +27,7 @@ def main(argv=None) -> dict:
     import numpy as np
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
-    from benchmarks._common import environment, write
+    from benchmarks._common import environment, time_jit, write
     from hzd_jax.control.controller import Obs, Params, WalkingController
     from hzd_jax.control.gaits import load_gaits
     from hzd_jax.control.nominal import NominalModel
@@ -74,13 +58,13 @@ def main(argv=None) -> dict:
     obs = Obs(jnp.asarray(m.key("stand").qpos, f32), jnp.zeros(m.nv, f32), jnp.asarray(0.1, f32))
     cs = ctl.init(p, obs)
     res = {"benchmark": "control_step", "environment": environment(), "gait": a.gait}
-    res["one_robot"] = _time(ctl.step, (p, cs, obs, lib), a.reps)
+    res["one_robot"] = time_jit(ctl.step, (p, cs, obs, lib), a.reps)
     print("one robot:", res["one_robot"], flush=True)
 
     B = a.batch
     bt = lambda x: jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (B,) + v.shape), x)  # noqa: E731
     vstep = jax.vmap(ctl.step, in_axes=(0, 0, 0, None))
-    r = _time(vstep, (bt(p), bt(cs), bt(obs), lib), max(a.reps // 20, 5))
+    r = time_jit(vstep, (bt(p), bt(cs), bt(obs), lib), max(a.reps // 20, 5))
     r["per_robot_us"] = r["run_us"] / B
     r["batch"] = B
     res["batch"] = r
@@ -88,7 +72,7 @@ def main(argv=None) -> dict:
 
     if not a.skip_alternatives:
         q = obs.qpos
-        res["kinematics_geometric"] = _time(lambda q: nm.kinematics_both(q), (q,), a.reps)
+        res["kinematics_geometric"] = time_jit(lambda q: nm.kinematics_both(q), (q,), a.reps)
         tree = nm.tree
 
         def fused(q):  # the same quantities as scalar tree code, for jax.jacfwd
@@ -98,13 +82,13 @@ def main(argv=None) -> dict:
                 out.append(site_pose(tree, JaxOps, fk, f"{s}_sole")[0])
             return jnp.concatenate(out)
 
-        res["kinematics_jacfwd_tree"] = _time(lambda q: jax.jacfwd(fused)(q) @ qpos_rate_map(JaxOps, q, tree.nv), (q,), a.reps)
-        res["mass_matrix_composite"] = _time(nm.mass_matrix, (q,), a.reps)
+        res["kinematics_jacfwd_tree"] = time_jit(lambda q: jax.jacfwd(fused)(q) @ qpos_rate_map(JaxOps, q, tree.nv), (q,), a.reps)
+        res["mass_matrix_composite"] = time_jit(nm.mass_matrix, (q,), a.reps)
         from hzd_jax.model.tree import rnea
 
         z = jnp.zeros(tree.nv, f32)
-        res["mass_matrix_jacfwd_rnea"] = _time(lambda q: jax.jacfwd(lambda acc: rnea(tree, JaxOps, q, z, acc, gravity=False))(z), (q,), a.reps)
-        res["bias_rnea"] = _time(nm.bias, (q, obs.qvel), a.reps)
+        res["mass_matrix_jacfwd_rnea"] = time_jit(lambda q: jax.jacfwd(lambda acc: rnea(tree, JaxOps, q, z, acc, gravity=False))(z), (q,), a.reps)
+        res["bias_rnea"] = time_jit(nm.bias, (q, obs.qvel), a.reps)
         for k in ("kinematics_geometric", "kinematics_jacfwd_tree", "mass_matrix_composite", "mass_matrix_jacfwd_rnea", "bias_rnea"):
             print(k, res[k], flush=True)
     day = datetime.date.today().isoformat()

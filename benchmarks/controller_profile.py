@@ -20,30 +20,12 @@ import gzip
 import json
 import os
 import tempfile
-import time
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 os.environ.setdefault(
     "XLA_FLAGS",
     "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
 )
-
-
-def _time(fn, args, reps):
-    import jax
-
-    t0 = time.perf_counter()
-    c = jax.jit(fn).lower(*args).compile()
-    t1 = time.perf_counter()
-    jax.block_until_ready(c(*args))
-    best = float("inf")
-    for _ in range(3):  # best of 3 blocks (shared machines)
-        t2 = time.perf_counter()
-        for _ in range(reps):
-            r = c(*args)
-        jax.block_until_ready(r)
-        best = min(best, (time.perf_counter() - t2) / reps)
-    return {"compile_s": t1 - t0, "ms": best * 1e3}
 
 
 def _kernel_table(trace_dir, top=40):
@@ -76,7 +58,7 @@ def main(argv=None) -> dict:
     import numpy as np
     from mujoco import mjx
 
-    from benchmarks._common import environment, write
+    from benchmarks._common import environment, time_jit, write
     from hzd_jax.control import inverse_dynamics as idyn
     from hzd_jax.control.controller import Obs, Params, WalkingController
     from hzd_jax.control.gaits import load_gaits
@@ -112,7 +94,8 @@ def main(argv=None) -> dict:
     parts = res["parts"]
 
     def rec(name, fn, args):
-        parts[name] = _time(fn, args, a.reps)
+        r = time_jit(fn, args, a.reps, blocks=3)
+        parts[name] = {"compile_s": r["compile_s"], "ms": r["run_us"] / 1e3}
         print(name, parts[name], flush=True)
 
     rec("nominal_model", jax.vmap(nm.evaluate), (q, v))

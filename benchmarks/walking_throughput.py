@@ -85,6 +85,10 @@ def measure(gait: str, batch: int, seconds: float) -> dict:
         out["device_peak_mb"] = st.get("peak_bytes_in_use", 0) / 2**20
     except Exception:
         pass
+    if jax.default_backend() == "cpu":
+        import resource
+
+        out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # process peak so far
     return out
 
 
@@ -99,7 +103,7 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=0.25)
     p.add_argument("--out", default=None)
     a = p.parse_args()
-    batches = a.batches or ([1024, 4096, 16384] if jax.default_backend() == "gpu" else [1, 16])
+    batches = a.batches or ([1024, 4096, 16384] if jax.default_backend() == "gpu" else [1, 16, 64])
     res = {"benchmark": "walking_throughput", "gait": a.gait, "env": environment(), "results": []}
     out = a.out or f"benchmarks/results/walking_throughput_{jax.default_backend()}_{res['env']['date'][:10]}.json"
     for b in batches:  # written after every batch, so a run cut short keeps what it measured
