@@ -155,6 +155,26 @@ def test_torque_saturation(mj_model, nominal, setup):
     assert abs(float(u[ctl.foot_left])) <= cap + 1e-6
 
 
+def test_command_rate_limit(mj_model, nominal, setup):
+    """command_rate: v^d starts at the first step's command and then moves toward the command by at most
+    command_rate * dt per control step (per axis); 0 leaves v^d = command."""
+    ctl, lib, step = setup
+    q, v = random_states(mj_model, 1, seed=3, spread=0.0)[0]
+    f = jnp.float32
+    params = Params.default(nominal, command=(0.2, -0.1)).replace(command_rate=jnp.asarray([0.5, 2.0], f))
+    cs = ctl.init(params.replace(command=jnp.zeros(2, f)), _obs(q, v, 0.0))
+    _, cs, _ = step(params, cs, _obs(q, v, 0.0), lib)
+    np.testing.assert_allclose(np.asarray(cs.command), [0.2, -0.1], atol=1e-7)  # starts at the command
+    target = params.replace(command=jnp.asarray([1.2, -0.103], f))
+    _, cs, _ = step(target, cs, _obs(q, v, 0.001), lib)
+    np.testing.assert_allclose(np.asarray(cs.command), [0.2 + 0.5e-3, -0.102], atol=1e-6)
+    _, cs, _ = step(target, cs, _obs(q, v, 0.002), lib)
+    np.testing.assert_allclose(np.asarray(cs.command), [0.2 + 1e-3, -0.103], atol=1e-6)
+    off = target.replace(command_rate=jnp.zeros(2, f))
+    _, cs, _ = step(off, cs, _obs(q, v, 0.003), lib)
+    np.testing.assert_allclose(np.asarray(cs.command), [1.2, -0.103], atol=1e-7)
+
+
 def test_pd_on_nine_motors_with_passive_stance_foot(mj_model, nominal, setup):
     """Eq. 21 with the stance foot passive: the PD torque (u - u_ff) x gear is zero at the stance foot and
     solves (dy/dq_m) tau = -(Kp y + Kd dy) on the other nine motors (dy/dq_m on the stance manifold)."""

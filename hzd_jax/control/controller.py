@@ -20,6 +20,10 @@ One control step:
     measured here, v_bar_y drifted to 0.5-0.7 m/s while the actual step velocity
     stayed near 0.) v_bar_{k-1} selects the gait parameters
     (bilinear interpolation in the library) for the next step.
+    Command filter (not in the paper, which does not say how a joystick command reaches the
+    controller): v^d, the command the foot placement and the regulator use, follows Params.command
+    through a slew-rate limit, |dv^d/dt| <= command_rate per axis (CtrlState.command; it starts at
+    the first step's command; command_rate 0 = off, v^d = command). A constant command passes unchanged.
  2. Velocities in the stance-sole yaw frame (the library's frame): v^a the pelvis
     velocity, p^a the pelvis position relative to the stance sole; the current
     step velocity v~ = v_bar_{k-1} + (v^a - v*(tau)) (Sec. IV-B).
@@ -93,6 +97,9 @@ IMPACT_HEIGHT = 0.0
 # bound; the gaits keep |M_y| <= 0.5 (l/2) F_z at the nodes). 1.0 let the passive stance foot roll onto
 # its toe or heel sphere at 1.0 m/s; see FOOT_MOMENT_CAP in the diagnosis note.
 FOOT_MOMENT_CAP = 0.7
+#: Slew-rate limit of the commanded velocity v^d [m/s^2] (x, y); 0 = off. The paper is silent on
+# command shaping; see COMMAND_RATE in hzd_jax/control/README.md.
+COMMAND_RATE = (0.0, 0.0)
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
@@ -134,6 +141,8 @@ class Params:
     impact_height: () height of the swing foot's lowest point above the stance foot's that counts as touch-down [m]
     impact_tau_min: () earliest phase at which touch-down is accepted
     tau_max: () phase at which the step ends in any case (time fallback)
+    command_rate: (2,) slew-rate limit on the command [m/s^2]: the v^d the controller uses moves toward
+        `command` by at most command_rate * dt per control step (x, y); 0: off (v^d = command)
     stance_foot_pd: () 1.0: the PD of eq. 21 also drives the stance foot motor; 0.0 (default): the
         stance foot is left to the feedforward ("we leave the stance foot passive", Sec. III-A), and
         the PD uses the square (9, 9) Jacobian of the other nine motors; values between weight the
@@ -159,6 +168,7 @@ class Params:
     tau_max: jax.Array
     stance_foot_pd: jax.Array
     foot_moment_cap: jax.Array
+    command_rate: jax.Array
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -167,7 +177,8 @@ class Params:
                    fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
-                   stance_foot_pd=a(0.0), foot_moment_cap=a(FOOT_MOMENT_CAP))
+                   stance_foot_pd=a(0.0), foot_moment_cap=a(FOOT_MOMENT_CAP),
+                   command_rate=a(COMMAND_RATE))
 
 
 @_pytree
@@ -180,6 +191,8 @@ class CtrlState:
     v_sum: (2,) sum of v^a over the current step [m/s]; n_samples: () its count
     v_int: (2,) decayed integral of (v~ - v^d) [m]
     n_steps: () int32 impacts so far
+    command: (2,) v^d in use: the command after the slew-rate limit (Params.command_rate) [m/s]; the
+        filter starts from the command of the first step (n_samples = 0 marks a fresh state)
     """
 
     stance_right: jax.Array
@@ -189,6 +202,7 @@ class CtrlState:
     n_samples: jax.Array
     v_int: jax.Array
     n_steps: jax.Array
+    command: jax.Array
 
 
 @_pytree
@@ -248,7 +262,8 @@ class WalkingController:
         v0 = jnp.zeros(2, dt) if v_last is None else jnp.asarray(v_last, dt)
         return CtrlState(stance_right=jnp.asarray(stance_right, bool), t_impact=jnp.asarray(obs.time, dt),
                          v_last=v0, v_sum=jnp.zeros(2, dt), n_samples=jnp.zeros((), dt),
-                         v_int=jnp.zeros(2, dt), n_steps=jnp.zeros((), jnp.int32))
+                         v_int=jnp.zeros(2, dt), n_steps=jnp.zeros((), jnp.int32),
+                         command=jnp.asarray(params.command, dt))
 
     # ------------------------------------------------------------ pieces
     def desired_outputs(self, gait, stance_right, tau, delta):
@@ -301,7 +316,12 @@ class WalkingController:
         p_star = gait.curve("p_xy", stance_right, tau)[0]
         v_star = gait.curve("v_xy", stance_right, tau)[0]
         v_tilde = v_last + (v_a - v_star)
-        vd = params.command
+        # command filter (slew-rate limit; command_rate 0: off)
+        # (starts at the first step's command: n_samples is 0 only before the first step)
+        rate = params.command_rate * self.control_dt
+        vd_prev = jnp.where(state.n_samples == 0.0, params.command, state.command)
+        vd_lim = vd_prev + jnp.clip(params.command - vd_prev, -rate, rate)
+        vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
 
         # ---- 3-4. foot placement and outputs
         delta = jnp.clip(params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last),
@@ -335,7 +355,7 @@ class WalkingController:
 
         new = CtrlState(stance_right=stance_right, t_impact=t_impact, v_last=v_last,
                         v_sum=v_sum + v_a, n_samples=n_samples + 1.0, v_int=v_int,
-                        n_steps=state.n_steps + impact.astype(jnp.int32))
+                        n_steps=state.n_steps + impact.astype(jnp.int32), command=vd)
         info = Info(tau=tau, stance_right=stance_right, impact=impact, y=y, dy=dy, ya=kin.y, yd=yd,
                     u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
         return ctrl, new, info
