@@ -97,9 +97,11 @@ IMPACT_HEIGHT = 0.0
 # bound; the gaits keep |M_y| <= 0.5 (l/2) F_z at the nodes). 1.0 let the passive stance foot roll onto
 # its toe or heel sphere at 1.0 m/s; see FOOT_MOMENT_CAP in the diagnosis note.
 FOOT_MOMENT_CAP = 0.7
-#: Slew-rate limit of the commanded velocity v^d [m/s^2] (x, y); 0 = off. The paper is silent on
-# command shaping; see COMMAND_RATE in hzd_jax/control/README.md.
-COMMAND_RATE = (0.0, 0.0)
+#: Slew-rate limit of the commanded velocity v^d [m/s^2] (x, y); 0 = off. The paper is silent on command
+# shaping. MuJoCo C, the joystick schedule (steps 0 -> 0.5 -> (0.5, 0.3) -> (-0.3, 0) every 5 s):
+# off: fell at 16.6 s; 0.5: 20 s (worst step error 1.03, min pelvis height 0.92 m); 0.25: 20 s (0.89,
+# 0.96 m). 0.25 m/s^2 = 0.1 m/s per 0.4 s step, the library's grid spacing. Constant commands pass unchanged.
+COMMAND_RATE = (0.25, 0.25)
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
