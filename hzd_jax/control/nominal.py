@@ -161,8 +161,6 @@ class _LegClosure:
     The branch sign is picked at construction by comparison with the Newton solution.
     """
 
-    FIELDS = ("ot", "Mhpar", "Mhperp", "Mkxh", "Mfpar", "Mfperp", "Mkxf", "p1", "hperp2", "G", "khp", "sign")
-
     def __init__(self, tree: Tree, leg: LegIndex):
         from ..model.outputs import undeflected_tarsus
         from ..model.tree import NumpyOps
@@ -248,7 +246,6 @@ class NominalModel:
         hdof = [int(t.vadr[b]) for b in self.hbody]
         if hdof != list(range(6, t.nv)) or [int(t.qadr[b]) for b in self.hbody] != list(range(7, t.nq)):
             raise ValueError("NominalModel expects the hinge dofs 6..nv-1 (qpos 7..nq-1) in body order")
-        self.hdof = slice(6, t.nv)
         anc = np.zeros((nb, len(self.hbody)))
         for b in range(2, nb):
             a = b
@@ -271,10 +268,9 @@ class NominalModel:
         self.body_row = np.argsort(order).astype(np.int32)  # row of body b (b - 1 indexes bodies 1..)
         rods = [_rodrigues_consts(t.axis[b]) for b in self.hbody]
         self.Rrel_c = np.stack([np.stack([t.rot[b], t.rot[b] @ K, t.rot[b] @ K2]) for b, (K, K2) in zip(self.hbody, rods)], 1)
-        self.leg_c = {s: _LegClosure(t, self.legs[s]).c for s in spec.SIDES}
+        closures = [_LegClosure(t, self.legs[s]).c for s in spec.SIDES]
+        self.leg_c = {k: np.stack([c[k] for c in closures]) for k in closures[0]}  # (2, ...) left, right
         self.jy_index = {s: self._jy_index(s) for s in spec.SIDES}
-        self.q_dof = np.concatenate([np.zeros(6), np.ones(t.nv - 6)])  # dofs with a joint angle
-        self.qpos_of_dof = np.concatenate([np.zeros(6, int), np.arange(7, t.nq)]).astype(np.int32)
 
     def _jy_index(self, st):
         """(8, nv) int32: rows 0-7 of dy^a/dq as indices into the value vector of side_outputs,
@@ -344,7 +340,7 @@ class NominalModel:
     def _leg_geometry(self, qpos):
         """Per leg (left, right): (length, pitch) of the undeflected leg (2, 2) and d/d(hip pitch, knee) (2, 2, 2)."""
         dt = qpos.dtype
-        c = {k: jnp.asarray(np.stack([self.leg_c[s][k] for s in spec.SIDES]), dt) for k in _LegClosure.FIELDS}
+        c = {k: jnp.asarray(v, dt) for k, v in self.leg_c.items()}
         hk = jnp.stack([jnp.stack([qpos[self.legs[s].q["hip_pitch"]], qpos[self.legs[s].q["knee"]]]) for s in spec.SIDES])
 
         def f(c, x):
@@ -425,8 +421,7 @@ class NominalModel:
 
     def mass_matrix(self, qpos, frames=None):
         """D(q) (nv, nv) incl. armature (= mj_fullM), by sum over bodies of their COM Jacobians."""
-        R, p = self._frames(qpos) if frames is None else frames
-        return self.dynamics(qpos, jnp.zeros(self.nv, qpos.dtype), (R, p))[0]
+        return self.dynamics(qpos, jnp.zeros(self.nv, qpos.dtype), frames)[0]
 
     def bias(self, qpos, qvel, frames=None):
         """H(q, qd) (nv,) = qfrc_bias - qfrc_passive."""
@@ -467,8 +462,8 @@ class NominalModel:
         Iww = _bmv(Iw, w)
         n = _bmv(Iw, alpha) + _cross(w, Iww)
         H = jnp.einsum("bin,bi->n", Jv, f, precision=_HI) + jnp.einsum("bin,bi->n", Jw, n, precision=_HI)
-        qd = qpos[self.qpos_of_dof] * jnp.asarray(self.q_dof, dt)
-        passive = (-jnp.asarray(t.stiffness, dt) * (qd - jnp.asarray(t.springref, dt) * jnp.asarray(self.q_dof, dt))
+        q_joint = jnp.concatenate([jnp.zeros(6, dt), qpos[7:]])  # hinge angles per dof (free dofs: no spring)
+        passive = (-jnp.asarray(t.stiffness, dt) * (q_joint - jnp.asarray(t.springref, dt))
                    - jnp.asarray(t.damping, dt) * qvel)
         return D, H - passive
 
