@@ -41,6 +41,8 @@ def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None,
     """Test double of hzd_jax.gait.optimize.solve_gait (orchestration tests only).
 
     options: fail: list of [vx, vy, how] with how = "cold" (cold starts fail), "always",
+    bump: list of [vx, vy, extra, [wx, wy]]: the solve at (vx, vy) returns objective + extra (a worse
+    local optimum) unless warm-started from (wx, wy),
     "raise" (raises RuntimeError), or "from vx,vy" (a warm start from that neighbour fails);
     sleep: seconds per solve; log: file that gets one JSON line per finished solve.
     """
@@ -59,13 +61,17 @@ def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None,
         how is not None and how.startswith("from ") and warm is not None
         and np.allclose([float(x) for x in how[5:].split(",")], warm))
     n = 5
+    bump = 0.0  # a worse local optimum: extra objective unless warm-started from the named neighbour
+    for a, b, extra, good in o.get("bump", []):
+        if np.allclose([a, b], [vx, vy]) and not (warm is not None and np.allclose(good, warm)):
+            bump = float(extra)
     kw = {f: _coef(vx, vy, shp, i) for i, (f, shp) in enumerate(COEF_SHAPES.items())}
     rec = GaitRecord(vx=vx, vy=vy, x0=_coef(vx, vy, (2, 45), 9.0), t=np.tile(np.linspace(0, 0.4, n), (2, 1)),
                      qpos=np.zeros((2, n, 23)), qvel=np.zeros((2, n, 22)), qacc=np.zeros((2, n, 22)),
                      ctrl=np.zeros((2, n, 10)), wrench=np.zeros((2, n, 7)),
                      stats={"success": not fail, "status": "Infeasible_Problem_Detected" if fail else "Solve_Succeeded",
                             "iterations": 40 if warm is None else 10 + int(100 * abs(vx) + 50 * abs(vy)),
-                            "objective": 1.0 + vx ** 2 + vy ** 2, "seconds": 0.01, "max_constraint_violation": 1e-9},
+                            "objective": 1.0 + vx ** 2 + vy ** 2 + bump, "seconds": 0.01, "max_constraint_violation": 1e-9},
                      meta={"test_double": True, "warm_from": warm, "cost_weights": {"c_u": 1e-4, "c_phi": [20, 1, 30]}},
                      **kw)
     if "log" in o:
@@ -348,3 +354,58 @@ def test_ray_local_runtime(tmp_path):
     assert s["executor"] == "ray" and s["solved"] == 6 and len(log) == 6
     assert os.getpid() not in {e["pid"] for e in log}
     _check_continuation(cfg, log)
+
+
+# ----------------------------------------------------------------------------- polish (second pass)
+def test_find_outliers_analytic():
+    from hzd_jax.gaitlib.polish import find_outliers
+
+    obj = {(i, j): 1.0 + 0.1 * i ** 2 + 0.2 * j ** 2 for i in range(4) for j in range(3)}  # convex: none
+    cls = {k: True for k in obj}
+    assert find_outliers(obj, cls, 0.01) == []
+    obj[(1, 1)] += 0.3  # f = 1.6; the x pair (0,1),(2,1) predicts 1.4, the y pair 1.5
+    (ij, pred, ex), = find_outliers(obj, cls, 0.01)
+    assert ij == (1, 1) and abs(pred - 1.4) < 1e-12 and abs(ex - (1.6 - 1.4) / 1.4) < 1e-12
+    cls[(0, 1)] = cls[(2, 1)] = False  # the x pair is of another problem class: only the y pair predicts
+    (ij, pred, ex), = find_outliers(obj, cls, 0.01)
+    assert ij == (1, 1) and abs(pred - 1.5) < 1e-12
+    assert find_outliers(obj, cls, 0.1) == []  # excess 6.7 % < 10 %
+
+
+def test_polish_replaces_a_worse_local_optimum_and_is_idempotent(tmp_path):
+    from hzd_jax.gaitlib.polish import polish
+
+    # (0.1, 0) is warm-started from (0, 0) by continuation and lands 0.5 above its optimum,
+    # which only a warm start from (0.2, 0) finds
+    cfg = _cfg(tmp_path, workers=0, solver_options={"bump": [[0.1, 0.0, 0.5, [0.2, 0.0]]]})
+    B.build(cfg)
+    gp = B.gait_path(cfg.resolved_build_dir, 0.1, 0.0)
+    assert abs(GaitRecord.load(gp).stats["objective"] - 1.51) < 1e-9
+    s = polish(cfg)
+    p = s["polish"]
+    assert [(r["vx"], r["vy"]) for r in p["replaced"]] == [(0.1, 0.0)] and p["outliers_left"] == []
+    assert abs(p["replaced"][0]["objective_after"] - 1.01) < 1e-9 and p["replaced"][0]["warm_from"] == [0.2, 0.0]
+    assert abs(GaitRecord.load(gp).stats["objective"] - 1.01) < 1e-9
+    atts = [a for a in B.read_status(B.status_path(cfg.resolved_build_dir, 0.1, 0.0))["attempts"] if a.get("polish")]
+    # same-class neighbours, lowest objective first: (0, 0) (bumped again), then (0.2, 0) (the optimum)
+    assert [a["warm_from"] for a in atts] == [[0.0, 0.0], [0.2, 0.0]]
+    assert [a["replaced"] for a in atts] == [False, True]
+    arrays, meta = load_library_arrays(cfg.out)
+    i, j = list(np.round(arrays["vx_axis"], 6)).index(0.1), list(np.round(arrays["vy_axis"], 6)).index(0.0)
+    assert abs(arrays["stat_objective"][i, j] - 1.01) < 1e-9
+    again = polish(cfg)["polish"]  # nothing left to do: no solve
+    assert again["attempts"] == 0 and again["replaced"] == []
+
+
+def test_shipped_library_has_no_objective_outliers():
+    """The shipped library is polished: no gait's objective exceeds its neighbours' prediction by 2 %
+    (before `hzd gaits polish`, four vy = +-0.1 gaits did by 3-15 %)."""
+    from hzd_jax.gaitlib.polish import find_outliers
+
+    if not DEFAULT_OUT.exists():
+        pytest.skip("no shipped library")
+    arrays, _ = load_library_arrays(DEFAULT_OUT)
+    f, vy = arrays["stat_objective"], arrays["vy_axis"]
+    obj = {(i, j): float(f[i, j]) for i in range(f.shape[0]) for j in range(f.shape[1])}
+    cls = {(i, j): bool(vy[j] == 0.0) for (i, j) in obj}
+    assert find_outliers(obj, cls, 0.02) == []

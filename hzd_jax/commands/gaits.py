@@ -2,6 +2,8 @@
 
     hzd gaits build CONFIG [--workers N] [--ray-address ADDR | --ray-local] [--json]
     hzd gaits status CONFIG [--json]          (progress of a running or stopped build, read-only)
+    hzd gaits polish CONFIG [--tol 0.02] [--max-rounds 4] [--tries 2] [--json]
+                                              (re-solve gaits continuation left on a worse optimum)
     hzd gaits info LIBRARY [--json]
     hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
 
@@ -32,6 +34,22 @@ def _cmd_build(args) -> int:
         return 130
     emit(s, args.json, format_summary(s))
     return 0 if s["solved"] == s["count"] else 1
+
+
+def _cmd_polish(args) -> int:
+    from hzd_jax.cli import emit
+    from hzd_jax.gaitlib.config import load_config
+    from hzd_jax.gaitlib.polish import polish
+    from hzd_jax.gaitlib.summary import format_summary
+
+    s = polish(load_config(args.config), tol=args.tol, max_rounds=args.max_rounds, tries=args.tries,
+               progress=lambda m: print(m, file=sys.stderr, flush=True))
+    p = s["polish"]
+    human = format_summary(s) + "\npolish: " + (", ".join(
+        f"({r['vx']:+.2f}, {r['vy']:+.2f}) {r['objective_before']:.4f} -> {r['objective_after']:.4f}"
+        for r in p["replaced"]) or "no gait replaced") + f"; {p['attempts']} solves, {len(p['outliers_left'])} outliers left"
+    emit(s, args.json, human)
+    return 0
 
 
 def _cmd_status(args) -> int:
@@ -79,6 +97,16 @@ def register(subparsers) -> None:
     r.add_argument("--ray-local", action="store_true", help="use a local Ray runtime with --workers CPUs")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_build)
+
+    a = g.add_parser("polish", help="re-solve the gaits of a build whose objective is an outlier among its "
+                                    "neighbours' (a worse local optimum), then reassemble the library")
+    a.add_argument("config", help="YAML build config of a finished build")
+    a.add_argument("--tol", type=float, default=0.02,
+                   help="relative objective excess over the neighbours' prediction that marks an outlier")
+    a.add_argument("--max-rounds", type=int, default=4, help="rounds of outlier detection and re-solving")
+    a.add_argument("--tries", type=int, default=2, help="warm starts (neighbours) per outlier and round")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_polish)
 
     a = g.add_parser("status", help="progress of a (running or stopped) build of a config, read-only")
     a.add_argument("config", help="YAML build config")

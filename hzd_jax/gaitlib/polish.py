@@ -1,0 +1,193 @@
+"""Second pass of a library build: re-solve gaits that continuation left on a worse local optimum.
+
+    hzd gaits polish CONFIG [--tol 0.02] [--max-rounds 4] [--tries 2] [--json]
+
+Continuation (build.py) warm-starts each gait from the solved neighbour nearest to (0, 0).
+Where that neighbour's problem differs in structure, the warm start can land on another branch:
+in the shipped library, four vy = 0.1 gaits warm-started from their vy = 0 neighbour (a one-domain
+symmetric gait) converged to objectives 4-15 % above what their vy = 0.1 neighbours predict
+(e.g. (0.5, 0.1): 1.56 against 1.33 / 1.38 at vx = 0.4 / 0.6), and their outputs differ visibly
+(swing leg pitch 0.03 rad, about 2.5 cm of foot placement). The library interpolates bilinearly
+between gaits, so such a gait is a seam in the controller's gait map.
+
+An *outlier* is a solved gait whose objective exceeds, by more than `tol` (relative), the mean of
+its two opposite neighbours along an axis (the lower of the two axes' predictions; only neighbours
+of the same problem class count: one-domain symmetric gaits at vy = 0 have half the objective of
+two-domain ones). Each outlier is re-solved warm-started from its same-class neighbours (lowest
+objective first, at most `tries`, each neighbour once over all runs); the lowest-objective
+successful solve replaces the gait when it improves the objective by more than `tol` / 10. A
+replaced gait's mirror image (a gait with stats `mirrored_from` it) is rewritten. Rounds repeat
+until no gait changes (a fixed gait changes its neighbours' predictions). Every attempt is
+appended to the gait's status file with `"polish": true` (so a rerun does not retry a source),
+gait files are written atomically, and the library file is assembled at the end as by
+`hzd gaits build`: an interrupted polish resumes by running it again.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .build import (Frontier, _append_attempt, _flock, _write_json_atomic, _open_build_dir, assemble, gait_path, gait_stem,
+                    read_status, resolve_solver, scan, status_path)
+from .config import BuildConfig
+from .record import GaitRecord
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def problem_class(rec: GaitRecord):
+    """Gaits of one class have comparable objectives: symmetric one-domain (vy = 0) or two-domain."""
+    ex = rec.meta.get("solver_extra", {})
+    return bool(ex.get("symmetric", float(rec.vy) == 0.0))
+
+
+def find_outliers(objective: dict, cls: dict, tol: float) -> list[tuple[tuple[int, int], float, float]]:
+    """[(grid index, predicted objective, relative excess)] of the gaits whose objective exceeds the
+    mean of two opposite same-class neighbours by more than tol, worst first.
+
+    objective: (i, j) -> objective of the solved gaits; cls: (i, j) -> problem class.
+    """
+    out = []
+    for (i, j), f in objective.items():
+        preds = []
+        for a, b in (((i - 1, j), (i + 1, j)), ((i, j - 1), (i, j + 1))):
+            if all(n in objective and cls[n] == cls[(i, j)] for n in (a, b)):
+                preds.append(0.5 * (objective[a] + objective[b]))
+        if not preds:
+            continue
+        pred = min(preds)
+        excess = (f - pred) / max(abs(pred), 1e-12)
+        if excess > tol:
+            out.append(((i, j), pred, excess))
+    out.sort(key=lambda t: -t[2])
+    return out
+
+
+def _rewrite_mirror(bd: Path, rec: GaitRecord, model) -> bool:
+    """Rewrite the mirror image of rec at (vx, -vy) if that gait was made by mirroring rec's gait."""
+    from ..gait.check import dynamics_residual_mujoco
+    from .symmetry import mirror_record
+
+    target = gait_path(bd, rec.vx, -rec.vy)
+    if rec.vy == 0 or not target.exists():
+        return False
+    with _flock(bd / "locks" / f"{gait_stem(rec.vx, -rec.vy)}.lock"):
+        old = GaitRecord.load(target)
+        src = old.stats.get("mirrored_from")
+        if src is None or abs(src[0] - rec.vx) > 1e-9 or abs(src[1] - rec.vy) > 1e-9:
+            return False
+        mg = mirror_record(rec)
+        mg.stats["dynamics_residual_mujoco"] = dynamics_residual_mujoco(model, mg)
+        mg.meta["build_warm_from"] = None
+        mg.save(target)
+        st = mg.stats
+        _append_attempt(status_path(bd, rec.vx, -rec.vy), rec.vx, -rec.vy, {
+            "attempt": len(read_status(status_path(bd, rec.vx, -rec.vy)).get("attempts", [])) + 1,
+            "warm_from": None, "mirrored_from": [rec.vx, rec.vy], "polish": True, "replaced": True,
+            "success": True, "status": st.get("status"), "iterations": st.get("iterations"),
+            "objective": st.get("objective"), "seconds": st.get("seconds"),
+            "max_constraint_violation": st.get("max_constraint_violation"), "error": None,
+            "wall_seconds": 0.0, "started": _now(), "finished": _now(), "worker": "mirror"})
+    return True
+
+
+def polish(cfg: BuildConfig, tol: float = 0.02, max_rounds: int = 4, tries: int = 2,
+           progress: Callable[[str], None] | None = None) -> dict:
+    """Re-solve the outlier gaits of a finished (or partial) build of cfg in this process; returns the
+    assembled library's summary plus `polish`: rounds, attempts, replaced gaits (before/after objective)."""
+    from ..model.assets import file_hash, load_model
+
+    if not (tol > 0 and np.isfinite(tol)):
+        raise ValueError(f"tol: expected a positive relative objective excess, got {tol}")
+    if max_rounds < 1 or tries < 1:
+        raise ValueError(f"max_rounds and tries must be >= 1, got {max_rounds}, {tries}")
+    say = progress or (lambda s: None)
+    model_hash = file_hash()
+    bd = cfg.resolved_build_dir
+    if not (bd / "build.json").exists():
+        raise FileNotFoundError(f"{bd}: no build to polish (run `hzd gaits build {cfg.source or 'CONFIG'}` first)")
+    bd = _open_build_dir(cfg, model_hash)
+    solve = resolve_solver(cfg.solver)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    fr = Frontier(cfg.vx_axis, cfg.vy_axis, cfg.max_attempts)
+    scan(fr, bd)
+    objective, cls, mirrored = {}, {}, set()
+    for ij in fr.solved:
+        rec = GaitRecord.load(gait_path(bd, *fr.speed(ij)))
+        objective[ij], cls[ij] = float(rec.stats["objective"]), problem_class(rec)
+        if rec.stats.get("mirrored_from") is not None:
+            mirrored.add(ij)
+    model = load_model("flat")
+    replaced, attempts, rounds = [], 0, 0
+    t0 = time.perf_counter()
+    for rounds in range(1, max_rounds + 1):
+        changed = False
+        todo = [o for o in find_outliers(objective, cls, tol) if o[0] not in mirrored]
+        say(f"polish round {rounds}: {len(todo)} outlier(s) " +
+            ", ".join(f"{fr.speed(ij)} {objective[ij]:.4f} vs {p:.4f} (+{100 * e:.1f} %)" for ij, p, e in todo))
+        for ij, pred, excess in todo:
+            vx, vy = fr.speed(ij)
+            sp = status_path(bd, vx, vy)
+            tried = {tuple(a["warm_from"]) for a in read_status(sp).get("attempts", [])
+                     if a.get("polish") and a.get("warm_from") is not None}
+            sources = sorted((n for n in fr.neighbours(ij) if n in objective and cls[n] == cls[ij]
+                              and fr.speed(n) not in tried), key=lambda n: objective[n])[:tries]
+            best = None
+            for n in sources:
+                warm = list(fr.speed(n))
+                att = {"attempt": len(read_status(sp).get("attempts", [])) + 1, "warm_from": warm, "polish": True,
+                       "objective_before": objective[ij], "success": False, "replaced": False,
+                       "worker": f"polish:{os.getpid()}", "started": _now()}
+                t1 = time.perf_counter()
+                try:
+                    rec = solve(vx, vy, warm_start=GaitRecord.load(gait_path(bd, *warm)),
+                                options=dict(cfg.solver_options))
+                    st = rec.stats
+                    att.update({k: st.get(k) for k in ("status", "iterations", "objective", "seconds",
+                                                       "max_constraint_violation")})
+                    att["success"], att["error"] = bool(st.get("success", False)), None
+                    if att["success"] and (best is None or st["objective"] < best[0].stats["objective"]):
+                        best = (rec, warm)
+                except Exception as e:  # noqa: BLE001 (an attempt that fails leaves the gait as it was)
+                    att["error"] = f"{type(e).__name__}: {e}"
+                att["wall_seconds"], att["finished"] = time.perf_counter() - t1, _now()
+                attempts += 1
+                _append_attempt(sp, vx, vy, att)
+                say(f"  ({vx:+.2f}, {vy:+.2f}) warm from {tuple(warm)}: {att.get('status') or att.get('error')} "
+                    f"it={att.get('iterations')} obj={att.get('objective')} (was {objective[ij]:.4f})")
+            if best is not None and best[0].stats["objective"] < objective[ij] * (1 - tol / 10):
+                rec, warm = best
+                rec.meta["build_warm_from"] = warm
+                with _flock(bd / "locks" / f"{gait_stem(vx, vy)}.lock"):
+                    rec.save(gait_path(bd, vx, vy))
+                    st = read_status(sp)  # mark the attempt whose solution now is the gait
+                    mine = [a for a in st["attempts"] if a.get("polish") and a.get("warm_from") == warm]
+                    mine[-1]["replaced"] = True
+                    _write_json_atomic(sp, st)
+                replaced.append({"vx": vx, "vy": vy, "objective_before": objective[ij],
+                                 "objective_after": float(rec.stats["objective"]), "warm_from": warm,
+                                 "predicted": pred, "mirror_rewritten": _rewrite_mirror(bd, rec, model)})
+                objective[ij] = float(rec.stats["objective"])
+                mi = fr.index(vx, -vy)
+                if replaced[-1]["mirror_rewritten"] and mi is not None:
+                    objective[mi] = objective[ij]
+                changed = True
+        if not changed:
+            break
+    left = [{"vx": fr.speed(ij)[0], "vy": fr.speed(ij)[1], "objective": objective[ij], "predicted": p,
+             "excess": e} for ij, p, e in find_outliers(objective, cls, tol)]
+    summary = assemble(cfg, fr, bd, model_hash)
+    summary["polish"] = {"tol": tol, "rounds": rounds, "attempts": attempts, "replaced": replaced,
+                         "outliers_left": left, "wall_seconds": time.perf_counter() - t0}
+    return summary
+
+
+__all__ = ["polish", "find_outliers", "problem_class"]
