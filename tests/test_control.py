@@ -247,3 +247,32 @@ def test_lab_adapter_matches_controller(mj_model, nominal, setup):
     np.testing.assert_allclose(np.asarray(u_lab), np.asarray(u), atol=1e-5)
     np.testing.assert_allclose(np.asarray(linfo.tracking_error), np.asarray(info.y), atol=1e-6)
     assert float(linfo.phase) == pytest.approx(float(info.tau))
+
+
+def test_velocity_error_is_judged_after_each_command_change():
+    """summarize(): a step counts when it ends > 3 s after the start and after the last command change;
+    a synthetic record walks at exactly the command except for a transient after a 0 -> 0.5 m/s change at 5 s."""
+    from types import SimpleNamespace
+
+    from hzd_jax.control.metrics import SETTLE_TIME, summarize
+
+    dt, n = 0.001, 12000
+    t = np.arange(n) * dt
+    cmd = np.zeros((n, 2))
+    cmd[t >= 5.0, 0] = 0.5
+    v = cmd[:, 0].copy()
+    v[(t >= 5.0) & (t < 7.0)] = 0.2  # 0.3 m/s behind within SETTLE_TIME of the change
+    qpos = np.zeros((n, 23))
+    qpos[:, 3] = 1.0  # heading 0
+    qpos[1:, 0] = np.cumsum(v[:-1]) * dt
+    impact = np.zeros(n, bool)
+    impact[::400] = True  # a step every 0.4 s
+    rec = SimpleNamespace(t=t, command=cmd, alive=np.ones(n, bool), qpos=qpos, ctrl=np.zeros((n, 10)),
+                          info=SimpleNamespace(impact=impact, y=np.zeros((n, 9))))
+    s = summarize(rec, dt, n * dt)
+    assert s["settle_time"] == SETTLE_TIME == 3.0
+    assert s["velocity_error"] < 1e-9  # steps ending in (3, 5] s and in (8, 12) s
+    # unjudged: the step 4.8-5.2 s averages 0.1 m/s against the command 0.5 at its end
+    assert abs(s["velocity_error_unsettled"] - 0.4) < 1e-9
+    judged = [x["t"] for x in s["step_velocities"] if x["judged"]]
+    assert judged and all(3.0 < x <= 5.0 or x > 8.0 for x in judged) and any(x > 8.0 for x in judged)

@@ -4,9 +4,10 @@
              [--engine mjx|mujoco] [--start gait|stand] [--plots DIR] [--out FILE] [--json]
 
 --library/--gait accept a library file or a single gait file (a 1 x 1 library).
-JSON keys: survived, seconds_walked, velocity_error (max over steps ending after 3 s
-of |step-averaged pelvis velocity - command| [m/s]), output_rms (per output),
-peak_torque (per motor, motor side [N m]), and more (see control/metrics.py).
+JSON keys: survived, seconds_walked, velocity_error (max of |step-averaged pelvis velocity -
+command| [m/s] over the steps that end more than 3 s after the start and after the last command
+change of a --schedule; velocity_error_unsettled: over all steps ending after 3 s), output_rms
+(per output), peak_torque (per motor, motor side [N m]), and more (see control/metrics.py).
 """
 
 from __future__ import annotations
@@ -105,7 +106,8 @@ def _cmd_walk(args) -> int:
 
         save_record(args.out, rec, s)
     human = (f"{s['engine']}: {'walked' if s['survived'] else 'FELL after'} {s['seconds_walked']:.2f} s, "
-             f"{s['n_steps']} steps; velocity error after 3 s (max over steps) {s['velocity_error']:.3f} m/s; "
+             f"{s['n_steps']} steps; velocity error 3 s after start/command changes (max over steps) "
+             f"{s['velocity_error']:.3f} m/s (all steps after 3 s: {s['velocity_error_unsettled']:.3f}); "
              f"peak |u| {max(s['peak_torque'].values()):.2f} N m; compile {s['compile_seconds']:.1f} s, "
              f"run {s['wall_seconds']:.1f} s")
     short = {k: v for k, v in s.items() if k != "step_velocities"}

@@ -7,7 +7,9 @@ import numpy as np
 from ..model import spec
 from .rollout import FALL_HEIGHT
 
-#: Step-averaged velocity is judged after this time [s] (the issue's 3 s).
+#: Step-averaged velocity is judged after this time [s] (the issue's 3 s): after the start, and after
+#: each change of the command (a joystick schedule): a step counts when it ends more than SETTLE_TIME
+#: after the start and after the last command change before its end.
 SETTLE_TIME = 3.0
 
 
@@ -33,6 +35,18 @@ def step_velocities(rec, dt: float):
     return out
 
 
+def settled_mask(rec, t_end) -> np.ndarray:
+    """(n,) bool: whether a step ending at t_end[k] [s] ends more than SETTLE_TIME after the rollout's
+    start and after the last change of rec.command before it."""
+    t = np.asarray(rec.t, float)
+    cmd = np.asarray(rec.command, float)
+    change = np.r_[True, np.any(cmd[1:] != cmd[:-1], axis=-1)]  # the start counts as a change
+    t_change = t[change]
+    t_end = np.asarray(t_end, float)
+    last = t_change[np.maximum(np.searchsorted(t_change, t_end, side="right") - 1, 0)]
+    return t_end - last > SETTLE_TIME
+
+
 def summarize(rec, dt: float, seconds: float) -> dict:
     """The `hzd walk` summary: survived, seconds_walked, velocity_error, output_rms, peak_torque, ..."""
     alive = np.asarray(rec.alive, bool)
@@ -44,15 +58,20 @@ def summarize(rec, dt: float, seconds: float) -> dict:
     rms = np.sqrt(np.mean(y ** 2, axis=0))
     u = np.asarray(rec.ctrl)[sl]
     steps = step_velocities(rec, dt)
-    late = [(t, v, c) for t, v, c in steps if t > SETTLE_TIME]
-    if late:
-        err = np.array([v - c for _, v, c in late])
+    t_end = np.array([t for t, _, _ in steps])
+    settled = settled_mask(rec, t_end) if steps else np.zeros(0, bool)
+    err_all = np.array([v - c for _, v, c in steps]).reshape(-1, 2)
+    late = t_end - float(np.asarray(rec.t)[0]) > SETTLE_TIME if steps else np.zeros(0, bool)
+    nan = float("nan")
+    if settled.any():
+        err = err_all[settled]
         verr = float(np.max(np.linalg.norm(err, axis=1)))
         verr_mean = float(np.mean(np.linalg.norm(err, axis=1)))
         verr_axes = np.max(np.abs(err), axis=0).tolist()
     else:
-        verr = verr_mean = float("nan")
-        verr_axes = [float("nan")] * 2
+        verr = verr_mean = nan
+        verr_axes = [nan] * 2
+    verr_all = float(np.max(np.linalg.norm(err_all[late], axis=1))) if late.any() else nan
     return {
         "survived": survived,
         "seconds_walked": float(walked),
@@ -60,6 +79,9 @@ def summarize(rec, dt: float, seconds: float) -> dict:
         "velocity_error": verr,
         "velocity_error_mean": verr_mean,
         "velocity_error_xy_max": verr_axes,
+        "velocity_error_unsettled": verr_all,
+        "settle_time": SETTLE_TIME,
+        "n_steps_judged": int(settled.sum()),
         "n_steps": int(np.sum(np.asarray(rec.info.impact)[sl])),
         "output_rms": {n: float(r) for n, r in zip(spec.OUTPUT_NAMES, rms)},
         "peak_torque": {n: float(v) for n, v in zip(spec.ACTUATOR_NAMES, np.max(np.abs(u), axis=0))},
@@ -67,8 +89,9 @@ def summarize(rec, dt: float, seconds: float) -> dict:
         "pelvis_height_min": float(np.min(np.asarray(rec.qpos)[sl, 2])),
         "fall_height": FALL_HEIGHT,
         "nan": bool(not np.all(np.isfinite(np.asarray(rec.qpos)))),
-        "step_velocities": [{"t": t, "v": v.tolist(), "command": c.tolist()} for t, v, c in steps],
+        "step_velocities": [{"t": t, "v": v.tolist(), "command": c.tolist(), "judged": bool(j)}
+                            for (t, v, c), j in zip(steps, settled)],
     }
 
 
-__all__ = ["summarize", "step_velocities", "heading", "SETTLE_TIME"]
+__all__ = ["summarize", "step_velocities", "settled_mask", "heading", "SETTLE_TIME"]
