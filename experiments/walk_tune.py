@@ -4,10 +4,14 @@ controller settings, on the shipped gait library, in MJX (GPU-sized; runs on CPU
     python -m experiments.walk_tune [--library gaits/cassie_library.npz] [--seconds 10] [--out FILE] [--tiny]
 
 Every combination of the GRID below runs with every command of COMMANDS (one robot each), from the
-library gait's initial state nearest to the command, paper gains (eq. 21) otherwise. Per robot:
-survival time (pelvis above 0.6 m, finite state) and the largest |step-averaged velocity - command|
-over steps that ended after 3 s (the controller's v_bar, sampled every 50 ms). Per combination: the
-number of commands survived and the worst velocity error among them. Results as JSON.
+library gait's initial state nearest to the command, paper gains (eq. 21) otherwise; with --seeds K,
+K robots per (combination, command): seed 0 from the gait's state, seeds 1.. with the pelvis velocity
+(x, y) and yaw rate perturbed by N(0, --perturb^2) (the walking is chaotic near its margins, so one
+run per setting is weak evidence). Per robot: survival time (pelvis above 0.6 m, finite state) and
+the largest |step-averaged velocity - command| over the steps judged as hzd walk judges them (ending
+more than 3 s after the start and after the last command change; here the controller's v_bar,
+sampled every 50 ms, from 3.4 s after). Per combination: robots survived, robots that pass (survive
+and stay within 0.1 m/s), and the worst velocity error among the survivors. Results as JSON.
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -
 JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)]
 #: Scalar Params fields a grid may set directly (besides the per-axis keys fp_kp_x, ... below).
 SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max")
+#: Per-axis Params fields a grid may set as NAME_x / NAME_y (or NAME for both axes).
+AXIS_KEYS = ("fp_kp", "fp_kd", "acc_kv", "acc_ki", "command_rate")
+PASS_ERROR = 0.1  # [m/s] the issue's tolerance on the step-averaged velocity
 GRID = {
     "fp_kp_x": [0.1, 0.2],
     "fp_kp_y": [0.05, 0.1, 0.2, 0.3],
@@ -43,6 +50,9 @@ def main(argv=None):
     ap.add_argument("--tiny", action="store_true", help="2 combinations x 2 commands x 0.2 s (CPU smoke test)")
     ap.add_argument("--grid", help="JSON {setting: [values]} instead of GRID")
     ap.add_argument("--joystick", action="store_true", help="also run the issue's joystick schedule (JOYSTICK)")
+    ap.add_argument("--seeds", type=int, default=1, help="robots per (combination, command); seed 0 unperturbed")
+    ap.add_argument("--perturb", type=float, default=0.05,
+                    help="std of the initial pelvis velocity (x, y) [m/s] and yaw rate [rad/s] perturbation")
     a = ap.parse_args(argv)
 
     import jax
@@ -52,6 +62,7 @@ def main(argv=None):
     from mujoco import mjx
 
     from hzd_jax.control.controller import Obs, Params, WalkingController
+    from hzd_jax.control.metrics import SETTLE_TIME
     from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.control.rollout import Schedule, make_mjx_rollout
@@ -65,7 +76,9 @@ def main(argv=None):
         commands.append("joystick")
     names = list(grid)
     combos = [dict(zip(names, v)) for v in itertools.product(*grid.values())]
-    rows = [(ci, cmd) for ci in range(len(combos)) for cmd in commands]
+    if a.seeds < 1:
+        raise ValueError(f"--seeds: expected >= 1, got {a.seeds}")
+    rows = [(ci, cmd, k) for ci in range(len(combos)) for cmd in commands for k in range(a.seeds)]
     batch = len(rows)
 
     m = assets.load_model("flat")
@@ -86,38 +99,46 @@ def main(argv=None):
     def params_of(combo, cmd):
         p = base.replace(command=jnp.asarray(first(cmd), f32))
         upd = {}
-        if "fp_kp_x" in combo or "fp_kp_y" in combo:
-            upd["fp_kp"] = jnp.asarray([combo.get("fp_kp_x", float(base.fp_kp[0])), combo.get("fp_kp_y", float(base.fp_kp[1]))], f32)
-        if "fp_kd_x" in combo or "fp_kd_y" in combo:
-            upd["fp_kd"] = jnp.asarray([combo.get("fp_kd_x", float(base.fp_kd[0])), combo.get("fp_kd_y", float(base.fp_kd[1]))], f32)
-        if "acc_kv_y" in combo:
-            upd["acc_kv"] = jnp.asarray([float(base.acc_kv[0]), combo["acc_kv_y"]], f32)
+        for k in AXIS_KEYS:
+            cur = [float(v) for v in getattr(base, k)]
+            both = combo.get(k)
+            x, y = combo.get(f"{k}_x", cur[0] if both is None else both), combo.get(f"{k}_y", cur[1] if both is None else both)
+            if [x, y] != cur:
+                upd[k] = jnp.asarray([x, y], f32)
+        unknown = set(combo) - set(SCALAR_KEYS) - {f"{k}{s}" for k in AXIS_KEYS for s in ("", "_x", "_y")}
+        if unknown:
+            raise ValueError(f"grid: unknown setting(s) {sorted(unknown)}; known: {list(SCALAR_KEYS)} and "
+                             f"{list(AXIS_KEYS)} with _x / _y")
         for k in SCALAR_KEYS:
             if k in combo:
                 upd[k] = jnp.asarray(combo[k], f32)
         return p.replace(**upd)
 
-    plist = [params_of(combos[ci], cmd) for ci, cmd in rows]
+    plist = [params_of(combos[ci], cmd) for ci, cmd, _ in rows]
     params = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *plist)
     d = mujoco.MjData(m)
     qpos, qvel = [], []
-    for _, cmd in rows:
+    rng = np.random.default_rng(0)
+    for _, cmd, k in rows:
         x0 = nearest_x0(lib, x0s, *first(cmd))
         qpos.append(x0[:m.nq])
-        qvel.append(x0[m.nq:])
+        v = np.array(x0[m.nq:], float)
+        if k > 0:  # pelvis linear velocity x, y and yaw rate (qvel 0, 1, 5)
+            v[[0, 1, 5]] += rng.normal(0.0, a.perturb, 3)
+        qvel.append(v)
     mx = mjx.put_model(m)
     mujoco.mj_forward(m, d)
     dx1 = mjx.put_data(m, d)
     dxb = jax.vmap(lambda q, v: mjx.forward(mx, dx1.replace(qpos=q, qvel=v)))(jnp.asarray(np.array(qpos), f32),
                                                                             jnp.asarray(np.array(qvel), f32))
     cs = jax.vmap(lambda p, q, v, vl: ctl.init(p, Obs(q, v, jnp.zeros((), f32)), stance_right=False, v_last=vl))(
-        params, dxb.qpos, dxb.qvel, clip_to_grid(lib, jnp.asarray(np.array([first(c) for _, c in rows]), f32)))
+        params, dxb.qpos, dxb.qvel, clip_to_grid(lib, jnp.asarray(np.array([first(c) for _, c, _ in rows]), f32)))
     n_steps = int(round(seconds / ctl.control_dt))
     n_sub = int(round(ctl.control_dt / m.opt.timestep))
     every = max(1, int(round(RECORD_DT / ctl.control_dt)))
     n_steps -= n_steps % every
-    sched = Schedule(jnp.asarray(np.array([segments(c)[0] for _, c in rows]), f32),
-                     jnp.asarray(np.array([segments(c)[1] for _, c in rows]), f32))
+    sched = Schedule(jnp.asarray(np.array([segments(c)[0] for _, c, _ in rows]), f32),
+                     jnp.asarray(np.array([segments(c)[1] for _, c, _ in rows]), f32))
     run = jax.vmap(make_mjx_rollout(ctl, n_sub, n_steps, record_every=every), in_axes=(None, 0, 0, 0, None, 0))
     t0 = time.perf_counter()
     comp = jax.jit(run).lower(mx, dxb, params, cs, lib, sched).compile()
@@ -129,33 +150,39 @@ def main(argv=None):
     v_last = np.asarray(rec.info.v_last)  # (batch, n_rec, 2)
     cmd_t = np.asarray(rec.command)  # (batch, n_rec, 2) the command at each record
     results = []
-    for b, (ci, cmd) in enumerate(rows):
+    for b, (ci, cmd, k) in enumerate(rows):
         dead = np.nonzero(~alive[b])[0]
         survived = seconds if len(dead) == 0 else float(t[dead[0]])
-        late = (t >= 3.4) & alive[b]
-        err = float(np.abs(v_last[b, late] - cmd_t[b, late]).max()) if late.any() else float("nan")
-        results.append({"combo": ci, "command": cmd if cmd == "joystick" else list(cmd), "survived_s": survived,
-                        "velocity_error": err})
+        t_change = np.asarray(segments(cmd)[0], float)
+        since = t - t_change[np.maximum(np.searchsorted(t_change, t, side="right") - 1, 0)]
+        late = (since >= SETTLE_TIME + ctl.step_time) & (t >= SETTLE_TIME + ctl.step_time) & alive[b]
+        err = float(np.linalg.norm(v_last[b, late] - cmd_t[b, late], axis=-1).max()) if late.any() else float("nan")
+        results.append({"combo": ci, "command": cmd if cmd == "joystick" else list(cmd), "seed": k,
+                        "survived_s": survived, "velocity_error": err})
     summary = []
     for ci, combo in enumerate(combos):
         rs = [r for r in results if r["combo"] == ci]
         ok = [r for r in rs if r["survived_s"] >= seconds - 1e-6]
+        per = {}
+        for r in rs:
+            key = r["command"] if r["command"] == "joystick" else f"{r['command'][0]:+.1f},{r['command'][1]:+.1f}"
+            per.setdefault(key, []).append([round(r["survived_s"], 2), round(r["velocity_error"], 3)])
         summary.append({**combo, "survived": len(ok), "of": len(rs),
+                        "passed": sum(r["velocity_error"] <= PASS_ERROR for r in ok),
                         "mean_survival_s": float(np.mean([r["survived_s"] for r in rs])),
                         "worst_velocity_error_survivors": max([r["velocity_error"] for r in ok], default=float("nan")),
-                        "per_command": {(r["command"] if r["command"] == "joystick" else f"{r['command'][0]:+.1f},{r['command'][1]:+.1f}"):
-                                        [round(r["survived_s"], 2), round(r["velocity_error"], 3)] for r in rs}})
-    summary.sort(key=lambda s: (-s["survived"], -s["mean_survival_s"], s["worst_velocity_error_survivors"]))
+                        "per_command": per})
+    summary.sort(key=lambda s: (-s["passed"], -s["survived"], -s["mean_survival_s"], s["worst_velocity_error_survivors"]))
     out = {"device": str(jax.devices()[0]), "jax": jax.__version__, "mujoco": mujoco.__version__,
            "date": time.strftime("%Y-%m-%d"), "library": a.library, "seconds": seconds, "batch": batch,
-           "commands": commands, "grid": grid, "compile_s": t1 - t0, "run_s": t2 - t1,
+           "commands": commands, "grid": grid, "seeds": a.seeds, "perturb": a.perturb, "compile_s": t1 - t0, "run_s": t2 - t1,
            "physics_steps_per_s": batch * n_steps * n_sub / (t2 - t1), "ranking": summary}
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out + ".part", "w") as f:
         json.dump(out, f, indent=1)
     os.replace(a.out + ".part", a.out)
     for s in summary[:10]:
-        print({k: s[k] for k in names + ["survived", "of", "mean_survival_s", "worst_velocity_error_survivors"]})
+        print({k: s[k] for k in names + ["passed", "survived", "of", "mean_survival_s", "worst_velocity_error_survivors"]})
     print(f"batch {batch}, compile {t1 - t0:.1f} s, run {t2 - t1:.1f} s")
 
 
