@@ -276,3 +276,40 @@ def test_velocity_error_is_judged_after_each_command_change():
     assert abs(s["velocity_error_unsettled"] - 0.4) < 1e-9
     judged = [x["t"] for x in s["step_velocities"] if x["judged"]]
     assert judged and all(3.0 < x <= 5.0 or x > 8.0 for x in judged) and any(x > 8.0 for x in judged)
+
+
+def test_step_velocity_of_the_planned_gaits_is_their_command():
+    """The walking metric applied to the library's own planned motion (both domains, three strides)
+    returns the gait's (vx, vy) to 3 mm/s from the second step on (heading: the stride's mean pelvis yaw).
+    With the yaw at each step's start instead, the 1.2 m/s gait would read alternating lateral speed."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from hzd_jax.control.gaits import load_gaits  # noqa: F401 (the library loader checks the model hash)
+    from hzd_jax.control.metrics import heading, step_velocities
+    from hzd_jax.gaitlib.record import GaitRecord
+
+    root = Path(__file__).resolve().parents[1] / "gaits" / "single"
+    for name in ("gait_vx+1.20_vy+0.00.npz", "gait_vx+0.50_vy+0.00.npz", "gait_vx+1.20_vy+0.40.npz"):
+        g = GaitRecord.load(root / name)
+        dt = float(g.t[0][1] - g.t[0][0])
+        segs, off = [], np.zeros(2)
+        for k in range(6):  # three strides: the domains one after the other, each shifted to continue the last
+            q = np.array(g.qpos[k % 2], float)
+            q[:, :2] += off - q[0, :2]
+            off = q[-1, :2]
+            segs.append(q[:-1])
+        qpos = np.concatenate(segs + [q[-1:]])
+        impact = np.zeros(len(qpos), bool)
+        impact[::len(segs[0])] = True
+        rec = SimpleNamespace(alive=np.ones(len(qpos), bool), qpos=qpos, t=np.arange(len(qpos)) * dt,
+                              command=np.tile([g.vx, g.vy], (len(qpos), 1)), info=SimpleNamespace(impact=impact))
+        v = np.array([v for _, v, _ in step_velocities(rec, dt)])
+        assert len(v) == 6
+        np.testing.assert_allclose(v[1:], np.tile([g.vx, g.vy], (5, 1)), atol=0.003, err_msg=name)
+        np.testing.assert_allclose(v[0], [g.vx, g.vy], atol=0.05, err_msg=name)  # one step's yaw only
+        if name.startswith("gait_vx+1.20_vy+0.00"):  # the start-of-step frame would misread it
+            psi0 = heading(g.qpos[0][0])
+            dp = g.qpos[0][-1, :2] - g.qpos[0][0, :2]
+            vy_start = (-np.sin(psi0) * dp[0] + np.cos(psi0) * dp[1]) / (g.t[0][-1] - g.t[0][0])
+            assert abs(vy_start) > 0.05

@@ -19,16 +19,33 @@ def heading(qpos):
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def stride_heading(yaw) -> float:
+    """The heading of a stride [rad]: the circular mean of the pelvis yaw samples `yaw` over it.
+
+    The pelvis yaws back and forth with every step (the planned gait at 1.0 m/s swings +-0.051 rad,
+    from -0.051 at a left-stance step's start to +0.051 at its end), so the yaw at a step's start
+    turns 1.0 m/s of forward speed into +-0.051 m/s of lateral velocity that alternates from step to
+    step. The gaits' average velocity is defined in the frame in which the pelvis yaw averages to zero
+    over the stride (two steps): measured on every gait of the shipped library, |mean yaw| <= 0.0013
+    rad, and the planned steps' velocities in that frame are within 0.0016 m/s of the gait's command
+    (the yaw at the step's start: up to 0.05 m/s; the mean of the step's two ends: 0.022 m/s at
+    (1.2, 0.4)); tests/test_control.py checks it on the planned motion."""
+    return float(np.angle(np.mean(np.exp(1j * np.asarray(yaw, float)))))
+
+
 def step_velocities(rec, dt: float):
-    """Per completed step: (t_end [s], actual average pelvis velocity (2,) in the heading frame at the
-    step's start [m/s], command at the step's end (2,) [m/s]). Steps are delimited by the controller's impacts."""
+    """Per completed step: (t_end [s], actual average pelvis velocity (2,) in the stride's heading frame
+    (stride_heading over this step and the one before it; over this step alone for the first) [m/s],
+    command at the step's end (2,) [m/s]). Steps are delimited by the controller's impacts."""
     alive = np.asarray(rec.alive, bool)
     imp = np.nonzero(np.asarray(rec.info.impact, bool) & alive)[0]
+    qpos = np.asarray(rec.qpos)
+    yaw = heading(qpos)
     out = []
-    for a, b in zip(imp[:-1], imp[1:]):
-        dp = rec.qpos[b, :2] - rec.qpos[a, :2]
+    for k, (a, b) in enumerate(zip(imp[:-1], imp[1:])):
+        dp = qpos[b, :2] - qpos[a, :2]
         T = (b - a) * dt
-        psi = heading(rec.qpos[a])
+        psi = stride_heading(yaw[imp[k - 1] if k > 0 else a: b])
         c, s = np.cos(psi), np.sin(psi)
         v = np.array([c * dp[0] + s * dp[1], -s * dp[0] + c * dp[1]]) / T
         out.append((float(rec.t[b]), v, np.asarray(rec.command[b], float)))
@@ -94,4 +111,4 @@ def summarize(rec, dt: float, seconds: float) -> dict:
     }
 
 
-__all__ = ["summarize", "step_velocities", "settled_mask", "heading", "SETTLE_TIME"]
+__all__ = ["summarize", "step_velocities", "stride_heading", "settled_mask", "heading", "SETTLE_TIME"]
