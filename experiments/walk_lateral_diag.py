@@ -1,4 +1,4 @@
-"""Per-step lateral diagnostics of a walk_probe recording (MuJoCo C replay of the kinematics).
+"""Per-step lateral diagnostics of a walk_probe or `hzd walk --out` recording (MuJoCo C replay of the kinematics).
 
     python -m experiments.walk_lateral_diag RUN.npz [--t0 3] [--t1 20]
 
@@ -26,7 +26,8 @@ def main(argv=None):
     ap.add_argument("--t0", type=float, default=3.0)
     ap.add_argument("--t1", type=float, default=99.0)
     a = ap.parse_args(argv)
-    z = np.load(a.run)
+    with np.load(a.run, allow_pickle=True) as f:  # walk_probe writes info_x, hzd walk --out info.x
+        z = {k.replace(".", "_"): f[k] for k in f.files}
     m = assets.load_model("flat")
     d = mujoco.MjData(m)
     t, qpos = z["t"], z["qpos"]

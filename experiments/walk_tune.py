@@ -28,7 +28,7 @@ COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -
 #: The issue's joystick schedule (segment start [s], vx, vy), run with --joystick as an extra "command".
 JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)]
 #: Scalar Params fields a grid may set directly (besides the per-axis keys fp_kp_x, ... below).
-SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max")
+SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max", "stance_foot_pd", "acc_decay")
 #: Per-axis Params fields a grid may set as NAME_x / NAME_y (or NAME for both axes).
 AXIS_KEYS = ("fp_kp", "fp_kd", "acc_kv", "acc_ki", "command_rate")
 PASS_ERROR = 0.1  # [m/s] the tolerance on the step-averaged velocity
@@ -50,6 +50,10 @@ def main(argv=None):
     ap.add_argument("--tiny", action="store_true", help="2 combinations x 2 commands x 0.2 s (CPU smoke test)")
     ap.add_argument("--grid", help="JSON {setting: [values]} instead of GRID")
     ap.add_argument("--joystick", action="store_true", help="also run the issue's joystick schedule (JOYSTICK)")
+    ap.add_argument("--exact", action="store_true",
+                    help="record every control step and judge each robot with hzd walk's metric (control.metrics."
+                         "summarize: step velocities between impacts); memory grows with batch x seconds")
+    ap.add_argument("--commands", help="JSON [[vx, vy], ...] instead of COMMANDS")
     ap.add_argument("--seeds", type=int, default=1, help="robots per (combination, command); seed 0 unperturbed")
     ap.add_argument("--perturb", type=float, default=0.05,
                     help="std of the initial pelvis velocity (x, y) [m/s] and yaw rate [rad/s] perturbation")
@@ -62,14 +66,15 @@ def main(argv=None):
     from mujoco import mjx
 
     from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.metrics import SETTLE_TIME
+    from hzd_jax.control.metrics import SETTLE_TIME, summarize
     from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.control.rollout import Schedule, make_mjx_rollout
     from hzd_jax.model import assets
 
     jax.config.update("jax_default_matmul_precision", "highest")
-    grid, commands, seconds = (json.loads(a.grid) if a.grid else GRID), list(COMMANDS), a.seconds
+    grid, seconds = (json.loads(a.grid) if a.grid else GRID), a.seconds
+    commands = [tuple(c) for c in json.loads(a.commands)] if a.commands else list(COMMANDS)
     if a.tiny:
         grid, commands, seconds = {"fp_kp_y": [0.1, 0.2]}, COMMANDS[:2], 0.2
     if a.joystick:
@@ -135,7 +140,7 @@ def main(argv=None):
         params, dxb.qpos, dxb.qvel, clip_to_grid(lib, jnp.asarray(np.array([first(c) for _, c, _ in rows]), f32)))
     n_steps = int(round(seconds / ctl.control_dt))
     n_sub = int(round(ctl.control_dt / m.opt.timestep))
-    every = max(1, int(round(RECORD_DT / ctl.control_dt)))
+    every = 1 if a.exact else max(1, int(round(RECORD_DT / ctl.control_dt)))
     n_steps -= n_steps % every
     sched = Schedule(jnp.asarray(np.array([segments(c)[0] for _, c, _ in rows]), f32),
                      jnp.asarray(np.array([segments(c)[1] for _, c, _ in rows]), f32))
@@ -157,8 +162,14 @@ def main(argv=None):
         since = t - t_change[np.maximum(np.searchsorted(t_change, t, side="right") - 1, 0)]
         late = (since >= SETTLE_TIME + ctl.step_time) & (t >= SETTLE_TIME + ctl.step_time) & alive[b]
         err = float(np.linalg.norm(v_last[b, late] - cmd_t[b, late], axis=-1).max()) if late.any() else float("nan")
-        results.append({"combo": ci, "command": cmd if cmd == "joystick" else list(cmd), "seed": k,
-                        "survived_s": survived, "velocity_error": err})
+        row = {"combo": ci, "command": cmd if cmd == "joystick" else list(cmd), "seed": k,
+               "survived_s": survived, "velocity_error": err}
+        if a.exact:  # hzd walk's judgement of this robot (the same function on the same kind of record)
+            rb = jax.tree_util.tree_map(lambda x: np.asarray(x)[b], rec)
+            sm = summarize(rb, ctl.control_dt, seconds)
+            row.update(survived_s=sm["seconds_walked"], velocity_error=sm["velocity_error"],
+                       summary={k2: v2 for k2, v2 in sm.items() if k2 != "step_velocities"})
+        results.append(row)
     summary = []
     for ci, combo in enumerate(combos):
         rs = [r for r in results if r["combo"] == ci]
@@ -176,7 +187,9 @@ def main(argv=None):
     out = {"device": str(jax.devices()[0]), "jax": jax.__version__, "mujoco": mujoco.__version__,
            "date": time.strftime("%Y-%m-%d"), "library": a.library, "seconds": seconds, "batch": batch,
            "commands": commands, "grid": grid, "seeds": a.seeds, "perturb": a.perturb, "compile_s": t1 - t0, "run_s": t2 - t1,
-           "physics_steps_per_s": batch * n_steps * n_sub / (t2 - t1), "ranking": summary}
+           "physics_steps_per_s": batch * n_steps * n_sub / (t2 - t1), "exact": a.exact, "ranking": summary}
+    if a.exact:
+        out["robots"] = results
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out + ".part", "w") as f:
         json.dump(out, f, indent=1)
