@@ -29,7 +29,8 @@ COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -
 JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)]
 #: Scalar Params fields a grid may set directly (besides the per-axis keys fp_kp_x, ... below).
 SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max", "stance_foot_pd", "acc_decay")
-#: Per-axis Params fields a grid may set as NAME_x / NAME_y (or NAME for both axes).
+#: Per-axis Params fields a grid may set as NAME_x / NAME_y (or NAME for both axes); kp_I / kd_I set the
+#: PD gains of output I (spec.OUTPUT_NAMES order) alone.
 AXIS_KEYS = ("fp_kp", "fp_kd", "acc_kv", "acc_ki", "command_rate")
 PASS_ERROR = 0.1  # [m/s] the tolerance on the step-averaged velocity
 GRID = {
@@ -110,7 +111,15 @@ def main(argv=None):
             x, y = combo.get(f"{k}_x", cur[0] if both is None else both), combo.get(f"{k}_y", cur[1] if both is None else both)
             if [x, y] != cur:
                 upd[k] = jnp.asarray([x, y], f32)
-        unknown = set(combo) - set(SCALAR_KEYS) - {f"{k}{s}" for k in AXIS_KEYS for s in ("", "_x", "_y")}
+        for k in ("kp", "kd"):  # one output's PD gain: kp_8 = the swing foot pitch's K_p
+            idx = {int(n[len(k) + 1:]): v for n, v in combo.items() if n.startswith(k + "_") and n[len(k) + 1:].isdigit()}
+            if idx:
+                g = np.asarray(getattr(base, k), float).copy()
+                for i, v in idx.items():
+                    g[i] = v
+                upd[k] = jnp.asarray(g, f32)
+        unknown = set(combo) - set(SCALAR_KEYS) - {f"{k}{s}" for k in AXIS_KEYS for s in ("", "_x", "_y")} - {
+            f"{k}_{i}" for k in ("kp", "kd") for i in range(len(base.kp))}
         if unknown:
             raise ValueError(f"grid: unknown setting(s) {sorted(unknown)}; known: {list(SCALAR_KEYS)} and "
                              f"{list(AXIS_KEYS)} with _x / _y")
