@@ -1,7 +1,8 @@
 """`hzd walk`: the Sec. IV walking controller on the simulated robot (MJX or MuJoCo C).
 
     hzd walk --vx VX --vy VY --seconds S [--library PATH | --gait PATH] [--schedule FILE]
-             [--engine mjx|mujoco] [--start gait|stand] [--plots DIR] [--out FILE] [--json]
+             [--engine mjx|mujoco] [--start gait|stand] [--kp K1,..,K9] [--kd D1,..,D9]
+             [--plots DIR] [--out FILE] [--json]
 
 --library/--gait accept a library file or a single gait file (a 1 x 1 library).
 JSON keys: survived, seconds_walked, velocity_error (max of |step-averaged pelvis velocity -
@@ -19,9 +20,28 @@ from pathlib import Path
 import numpy as np
 
 
+def parse_gains(text: str | None, name: str):
+    """'a,b,...' (9 numbers, spec.OUTPUT_NAMES order) -> tuple of floats, or None for None."""
+    from ..model import spec
+
+    if text is None:
+        return None
+    try:
+        vals = tuple(float(v) for v in str(text).split(","))
+    except ValueError:
+        raise ValueError(f"{name}: expected {len(spec.OUTPUT_NAMES)} comma-separated numbers "
+                         f"({', '.join(spec.OUTPUT_NAMES)}), got {text!r}") from None
+    if len(vals) != len(spec.OUTPUT_NAMES) or not all(np.isfinite(v) and v >= 0 for v in vals):
+        raise ValueError(f"{name}: expected {len(spec.OUTPUT_NAMES)} finite gains >= 0 "
+                         f"({', '.join(spec.OUTPUT_NAMES)}), got {text!r}")
+    return vals
+
+
 def walk(vx: float, vy: float, seconds: float, library: str | None = None, schedule: str | None = None,
-         engine: str = "mjx", start: str = "gait", terrain: str = "flat"):
-    """Run one robot; returns (summary dict, Record of NumPy arrays, controller)."""
+         engine: str = "mjx", start: str = "gait", terrain: str = "flat", kp=None, kd=None):
+    """Run one robot; returns (summary dict, Record of NumPy arrays, controller).
+
+    kp, kd: (9,) output PD gains of eq. 21 (spec.OUTPUT_NAMES order); None = the paper's."""
     os.environ.setdefault(
         "XLA_FLAGS",
         "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
@@ -56,6 +76,12 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     nominal = NominalModel.from_mjmodel(assets.load_model("flat"))
     ctl = WalkingController(nominal, lib.step_time)
     params = Params.default(nominal, command=v0)
+    for name, g in (("kp", kp), ("kd", kd)):
+        if g is not None:
+            g = np.asarray(g, float)
+            if g.shape != params.kp.shape or not np.all(np.isfinite(g)) or np.any(g < 0):
+                raise ValueError(f"{name}: expected {params.kp.shape[0]} finite gains >= 0, got {g.tolist()}")
+            params = params.replace(**{name: jnp.asarray(g, params.kp.dtype)})
 
     d = mujoco.MjData(m)
     if start == "gait":
@@ -88,6 +114,7 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     t2 = time.perf_counter()
     s = summarize(rec, ctl.control_dt, seconds)
     s.update(engine=engine, start=start, library=str(path), terrain=terrain, command=v0.tolist(),
+             kp=np.asarray(params.kp).tolist(), kd=np.asarray(params.kd).tolist(),
              schedule=str(schedule) if schedule else None, compile_seconds=t1 - t0, wall_seconds=t2 - t1,
              gait_grid={"vx": list(lib.vx_axis), "vy": list(lib.vy_axis)})
     return s, rec, ctl
@@ -96,7 +123,8 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
 def _cmd_walk(args) -> int:
     from ..cli import emit
 
-    s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start)
+    s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start,
+                       kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"))
     if args.plots:
         from ..control.plots import walk_plots
 
@@ -126,6 +154,9 @@ def register(sub) -> None:
     a.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx")
     a.add_argument("--start", choices=("gait", "stand"), default="gait",
                    help="initial state: the gait's initial state (nearest grid gait) or the standing keyframe")
+    a.add_argument("--kp", help="output PD gains K_p of eq. 21, 9 comma-separated numbers in spec.OUTPUT_NAMES "
+                   "order (default: the paper's 900,500,300,250,200,200,200,200,25)")
+    a.add_argument("--kd", help="output PD gains K_d, 9 comma-separated numbers (default: the paper's)")
     a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
     a.add_argument("--out", help="write the recorded rollout (.npz)")
     a.add_argument("--full-json", action="store_true", help="include per-step velocities in the JSON")
