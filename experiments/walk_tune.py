@@ -104,28 +104,24 @@ def main(argv=None):
 
     def params_of(combo, cmd):
         p = base.replace(command=jnp.asarray(first(cmd), f32))
-        upd = {}
-        for k in AXIS_KEYS:
-            cur = [float(v) for v in getattr(base, k)]
-            both = combo.get(k)
-            x, y = combo.get(f"{k}_x", cur[0] if both is None else both), combo.get(f"{k}_y", cur[1] if both is None else both)
-            if [x, y] != cur:
-                upd[k] = jnp.asarray([x, y], f32)
-        for k in ("kp", "kd"):  # one output's PD gain: kp_8 = the swing foot pitch's K_p
-            idx = {int(n[len(k) + 1:]): v for n, v in combo.items() if n.startswith(k + "_") and n[len(k) + 1:].isdigit()}
-            if idx:
-                g = np.asarray(getattr(base, k), float).copy()
-                for i, v in idx.items():
-                    g[i] = v
-                upd[k] = jnp.asarray(g, f32)
-        unknown = set(combo) - set(SCALAR_KEYS) - {f"{k}{s}" for k in AXIS_KEYS for s in ("", "_x", "_y")} - {
-            f"{k}_{i}" for k in ("kp", "kd") for i in range(len(base.kp))}
-        if unknown:
-            raise ValueError(f"grid: unknown setting(s) {sorted(unknown)}; known: {list(SCALAR_KEYS)} and "
-                             f"{list(AXIS_KEYS)} with _x / _y")
-        for k in SCALAR_KEYS:
-            if k in combo:
-                upd[k] = jnp.asarray(combo[k], f32)
+        upd, vec, touched = {}, {k: np.asarray(getattr(base, k), float).copy() for k in AXIS_KEYS + ("kp", "kd")}, set()
+        for key, v in combo.items():
+            if key in SCALAR_KEYS:
+                upd[key] = jnp.asarray(v, f32)
+                continue
+            name, _, sfx = key.rpartition("_")
+            if key in AXIS_KEYS:
+                name, i = key, slice(None)
+            elif name in AXIS_KEYS and sfx in ("x", "y"):
+                i = "xy".index(sfx)
+            elif name in ("kp", "kd") and sfx.isdigit() and int(sfx) < len(base.kp):
+                i = int(sfx)  # one output's PD gain: kp_8 = the swing foot pitch's K_p
+            else:
+                raise ValueError(f"grid: unknown setting {key!r}; known: {list(SCALAR_KEYS)}, {list(AXIS_KEYS)} "
+                                 f"(also with _x / _y), kp_I / kd_I")
+            vec[name][i] = v
+            touched.add(name)
+        upd.update({k: jnp.asarray(vec[k], f32) for k in touched})
         return p.replace(**upd)
 
     plist = [params_of(combos[ci], cmd) for ci, cmd, _ in rows]

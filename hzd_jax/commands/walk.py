@@ -20,21 +20,27 @@ from pathlib import Path
 import numpy as np
 
 
-def parse_gains(text: str | None, name: str):
-    """'a,b,...' (9 numbers, spec.OUTPUT_NAMES order) -> tuple of floats, or None for None."""
+def check_gains(g, name: str, shown=None) -> np.ndarray:
+    """(9,) finite gains >= 0 in spec.OUTPUT_NAMES order as a float array, else ValueError naming `name`
+    and the value (`shown`: how the user wrote it)."""
     from ..model import spec
 
+    a = np.asarray(g, float).ravel()
+    if a.shape != (len(spec.OUTPUT_NAMES),) or not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"{name}: expected {len(spec.OUTPUT_NAMES)} finite gains >= 0 "
+                         f"({', '.join(spec.OUTPUT_NAMES)}), got {shown if shown is not None else a.tolist()}")
+    return a
+
+
+def parse_gains(text: str | None, name: str):
+    """'a,b,...' (9 numbers, spec.OUTPUT_NAMES order) -> (9,) array, or None for None."""
     if text is None:
         return None
     try:
-        vals = tuple(float(v) for v in str(text).split(","))
+        vals = [float(v) for v in str(text).split(",")]
     except ValueError:
-        raise ValueError(f"{name}: expected {len(spec.OUTPUT_NAMES)} comma-separated numbers "
-                         f"({', '.join(spec.OUTPUT_NAMES)}), got {text!r}") from None
-    if len(vals) != len(spec.OUTPUT_NAMES) or not all(np.isfinite(v) and v >= 0 for v in vals):
-        raise ValueError(f"{name}: expected {len(spec.OUTPUT_NAMES)} finite gains >= 0 "
-                         f"({', '.join(spec.OUTPUT_NAMES)}), got {text!r}")
-    return vals
+        vals = [np.nan]  # reported by check_gains with the text as written
+    return check_gains(vals, name, repr(text))
 
 
 def walk(vx: float, vy: float, seconds: float, library: str | None = None, schedule: str | None = None,
@@ -78,10 +84,7 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     params = Params.default(nominal, command=v0)
     for name, g in (("kp", kp), ("kd", kd)):
         if g is not None:
-            g = np.asarray(g, float)
-            if g.shape != params.kp.shape or not np.all(np.isfinite(g)) or np.any(g < 0):
-                raise ValueError(f"{name}: expected {params.kp.shape[0]} finite gains >= 0, got {g.tolist()}")
-            params = params.replace(**{name: jnp.asarray(g, params.kp.dtype)})
+            params = params.replace(**{name: jnp.asarray(check_gains(g, name), params.kp.dtype)})
 
     d = mujoco.MjData(m)
     if start == "gait":

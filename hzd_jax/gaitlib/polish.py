@@ -33,8 +33,8 @@ from typing import Callable
 
 import numpy as np
 
-from .build import (Frontier, _append_attempt, _flock, _write_json_atomic, _open_build_dir, assemble, gait_path, gait_stem,
-                    read_status, resolve_solver, scan, status_path)
+from .build import (Frontier, _append_attempt, _flock, _open_build_dir, _write_json_atomic, assemble, gait_path,
+                    gait_stem, read_status, resolve_solver, scan, status_path)
 from .config import BuildConfig
 from .record import GaitRecord
 
@@ -73,29 +73,16 @@ def find_outliers(objective: dict, cls: dict, tol: float) -> list[tuple[tuple[in
 
 def _rewrite_mirror(bd: Path, rec: GaitRecord, model) -> bool:
     """Rewrite the mirror image of rec at (vx, -vy) if that gait was made by mirroring rec's gait."""
-    from ..gait.check import dynamics_residual_mujoco
-    from .symmetry import mirror_record
+    from .symmetry import write_mirror
 
     target = gait_path(bd, rec.vx, -rec.vy)
     if rec.vy == 0 or not target.exists():
         return False
     with _flock(bd / "locks" / f"{gait_stem(rec.vx, -rec.vy)}.lock"):
-        old = GaitRecord.load(target)
-        src = old.stats.get("mirrored_from")
+        src = GaitRecord.load(target).stats.get("mirrored_from")
         if src is None or abs(src[0] - rec.vx) > 1e-9 or abs(src[1] - rec.vy) > 1e-9:
             return False
-        mg = mirror_record(rec)
-        mg.stats["dynamics_residual_mujoco"] = dynamics_residual_mujoco(model, mg)
-        mg.meta["build_warm_from"] = None
-        mg.save(target)
-        st = mg.stats
-        _append_attempt(status_path(bd, rec.vx, -rec.vy), rec.vx, -rec.vy, {
-            "attempt": len(read_status(status_path(bd, rec.vx, -rec.vy)).get("attempts", [])) + 1,
-            "warm_from": None, "mirrored_from": [rec.vx, rec.vy], "polish": True, "replaced": True,
-            "success": True, "status": st.get("status"), "iterations": st.get("iterations"),
-            "objective": st.get("objective"), "seconds": st.get("seconds"),
-            "max_constraint_violation": st.get("max_constraint_violation"), "error": None,
-            "wall_seconds": 0.0, "started": _now(), "finished": _now(), "worker": "mirror"})
+        write_mirror(bd, rec, model, polish=True, replaced=True)
     return True
 
 

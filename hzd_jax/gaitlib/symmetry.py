@@ -63,6 +63,32 @@ def mirror_record(rec: GaitRecord) -> GaitRecord:
     return out
 
 
+def write_mirror(build_dir, rec: GaitRecord, model, **status_extra) -> None:
+    """Write the mirror image of the solved gait rec at (vx, -vy) into build_dir, with its MuJoCo
+    inverse-dynamics residual, and append a status entry saying so (status_extra adds keys). The caller
+    holds the lock of the gait at (vx, -vy)."""
+    import datetime
+    from pathlib import Path
+
+    from ..gait.check import dynamics_residual_mujoco
+    from .build import _append_attempt, gait_path, read_status, status_path
+
+    bd = Path(build_dir)
+    mg = mirror_record(rec)
+    mg.stats["dynamics_residual_mujoco"] = dynamics_residual_mujoco(model, mg)
+    mg.meta["build_warm_from"] = None
+    mg.save(gait_path(bd, rec.vx, -rec.vy))
+    sp = status_path(bd, rec.vx, -rec.vy)
+    n = len(read_status(sp).get("attempts", [])) if sp.exists() else 0
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    st = mg.stats
+    _append_attempt(sp, rec.vx, -rec.vy, {
+        "attempt": n + 1, "warm_from": None, "mirrored_from": [rec.vx, rec.vy], "success": True,
+        "status": st.get("status"), "iterations": st.get("iterations"), "objective": st.get("objective"),
+        "seconds": st.get("seconds"), "max_constraint_violation": st.get("max_constraint_violation"),
+        "error": None, "wall_seconds": 0.0, "started": now, "finished": now, "worker": "mirror", **status_extra})
+
+
 def mirror_build_dir(build_dir) -> list[tuple[float, float]]:
     """Complete a library build by symmetry: for every solved gait at vy > 0 in build_dir, write
     the mirrored gait at -vy (with a status entry saying so) unless that gait exists already.
@@ -70,12 +96,10 @@ def mirror_build_dir(build_dir) -> list[tuple[float, float]]:
     Lets the optimizer solve only vy >= 0 (95 of the 171 gaits); `hzd gaits build` on the full
     grid then finds the mirrored half solved and assembles the library. Returns the speeds written.
     """
-    import datetime
     from pathlib import Path
 
-    from ..gait.check import dynamics_residual_mujoco
     from ..model.assets import load_model
-    from .build import _append_attempt, _flock, gait_path, gait_stem, status_path
+    from .build import _flock, gait_path, gait_stem
 
     bd = Path(build_dir)
     m = load_model("flat")
@@ -84,21 +108,10 @@ def mirror_build_dir(build_dir) -> list[tuple[float, float]]:
         rec = GaitRecord.load(gp)
         if rec.vy <= 0:
             continue
-        target = gait_path(bd, rec.vx, -rec.vy)
         with _flock(bd / "locks" / f"{gait_stem(rec.vx, -rec.vy)}.lock"):
-            if target.exists():
+            if gait_path(bd, rec.vx, -rec.vy).exists():
                 continue
-            mg = mirror_record(rec)
-            mg.stats["dynamics_residual_mujoco"] = dynamics_residual_mujoco(m, mg)
-            mg.meta["build_warm_from"] = None
-            mg.save(target)
-            now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-            st = mg.stats
-            _append_attempt(status_path(bd, rec.vx, -rec.vy), rec.vx, -rec.vy, {
-                "attempt": 1, "warm_from": None, "mirrored_from": [rec.vx, rec.vy], "success": True,
-                "status": st.get("status"), "iterations": st.get("iterations"), "objective": st.get("objective"),
-                "seconds": st.get("seconds"), "max_constraint_violation": st.get("max_constraint_violation"),
-                "error": None, "wall_seconds": 0.0, "started": now, "finished": now, "worker": "mirror"})
+            write_mirror(bd, rec, m)
         written.append((rec.vx, -rec.vy))
     return written
 
