@@ -21,6 +21,8 @@ os.environ.setdefault(
     "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
 )
 
+from experiments._plant import PLANT_DAMPING_HELP, apply_joint_damping
+
 SCENARIOS = {
     "in_place": [(0.0, 0.0, 0.0)],
     "forward_0.5": [(0.0, 0.5, 0.0)],
@@ -56,9 +58,12 @@ def main(argv=None):
     ap.add_argument("--only", help="scenario names separated by ','")
     ap.add_argument("--variants", default='{"paper": {}}',
                     help='JSON {name: {Params field: value}}, e.g. \'{"paper": {}, "fp_y_0.05": {"fp_kp": [0.1, 0.05]}}\'')
+    ap.add_argument("--plant-damping", default=None, help=PLANT_DAMPING_HELP)
     a = ap.parse_args(argv)
     m = assets.load_model("flat")
     mh = assets.file_hash()
+    nm = NominalModel.from_mjmodel(m)  # the controller's model: before any plant change
+    plant_damping = apply_joint_damping(m, a.plant_damping)
     if a.library:
         sources = {"library": load_gaits(a.library, mh) + (a.library,)}
     else:
@@ -69,7 +74,6 @@ def main(argv=None):
         for f in files:
             lib, x0 = load_gaits(f, mh)
             sources[str(f)] = (lib, x0, str(f))
-    nm = NominalModel.from_mjmodel(m)
     ctl = WalkingController(nm, 0.4)
     base = Params.default(nm)
     f32 = jnp.float32
@@ -100,7 +104,8 @@ def main(argv=None):
             cs = ctl.init(p, obs0, v_last=clip_to_grid(lib, v0))
             rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)), step_fn=step)
             s = summarize(rec, ctl.control_dt, a.seconds)
-            s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco")
+            s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco",
+                     plant_damping=plant_damping)
             results[rid] = s
             print(f"{rid}: walked {s['seconds_walked']:.2f} s ({s['n_steps']} steps), gait {Path(src).name}, "
                   f"velocity error {s['velocity_error']:.3f}", flush=True)

@@ -22,6 +22,8 @@ import json
 import os
 import time
 
+from experiments._plant import PLANT_DAMPING_HELP, apply_joint_damping
+
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -0.3), (0.5, 0.3)]
@@ -31,7 +33,7 @@ JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0
 SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max", "stance_foot_pd", "acc_decay")
 #: Per-axis Params fields a grid may set as NAME_x / NAME_y (or NAME for both axes); kp_I / kd_I set the
 #: PD gains of output I (spec.OUTPUT_NAMES order) alone.
-AXIS_KEYS = ("fp_kp", "fp_kd", "acc_kv", "acc_ki", "command_rate")
+AXIS_KEYS = ("fp_kp", "fp_kd", "acc_kv", "acc_ki", "command_rate", "command_ff")
 PASS_ERROR = 0.1  # [m/s] the tolerance on the step-averaged velocity
 GRID = {
     "fp_kp_x": [0.1, 0.2],
@@ -58,6 +60,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=1, help="robots per (combination, command); seed 0 unperturbed")
     ap.add_argument("--perturb", type=float, default=0.05,
                     help="std of the initial pelvis velocity (x, y) [m/s] and yaw rate [rad/s] perturbation")
+    ap.add_argument("--plant-damping", default=None, help=PLANT_DAMPING_HELP)
     a = ap.parse_args(argv)
 
     import jax
@@ -89,7 +92,8 @@ def main(argv=None):
 
     m = assets.load_model("flat")
     lib, x0s = load_gaits(a.library, assets.file_hash())
-    nm = NominalModel.from_mjmodel(m)
+    nm = NominalModel.from_mjmodel(m)  # the controller's model: before any plant change
+    plant_damping = apply_joint_damping(m, a.plant_damping)
     ctl = WalkingController(nm, lib.step_time)
     f32 = jnp.float32
     base = Params.default(nm)
@@ -192,7 +196,8 @@ def main(argv=None):
     out = {"device": str(jax.devices()[0]), "jax": jax.__version__, "mujoco": mujoco.__version__,
            "date": time.strftime("%Y-%m-%d"), "library": a.library, "seconds": seconds, "batch": batch,
            "commands": commands, "grid": grid, "seeds": a.seeds, "perturb": a.perturb, "compile_s": t1 - t0, "run_s": t2 - t1,
-           "physics_steps_per_s": batch * n_steps * n_sub / (t2 - t1), "exact": a.exact, "ranking": summary}
+           "physics_steps_per_s": batch * n_steps * n_sub / (t2 - t1), "exact": a.exact, "plant_damping": plant_damping,
+           "ranking": summary}
     if a.exact:
         out["robots"] = results
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)

@@ -313,3 +313,39 @@ def test_step_velocity_of_the_planned_gaits_is_their_command():
             dp = g.qpos[0][-1, :2] - g.qpos[0][0, :2]
             vy_start = (-np.sin(psi0) * dp[0] + np.cos(psi0) * dp[1]) / (g.t[0][-1] - g.t[0][0])
             assert abs(vy_start) > 0.05
+
+
+def test_command_rate_feedforward(mj_model, nominal, setup):
+    """command_ff: the filtered command's rate is added to the base x, y acceleration target. With a
+    constant command it changes nothing. During a ramp, u_ff and lambda change by eq. 20's solution for that
+    extra base acceleration alone (eq. 20 is linear in D qdd + H), and the stance foot's horizontal force by
+    about the robot's total mass times it (Newton; not exactly, eq. 20 is a least-squares solve)."""
+    from hzd_jax.control import inverse_dynamics as idyn
+
+    ctl, lib, step = setup
+    q, v = random_states(mj_model, 1, seed=3, spread=0.0)[0]
+    f = jnp.float32
+    rate = 0.25
+    base = Params.default(nominal, command=(0.2, -0.1)).replace(command_rate=jnp.full(2, rate, f))
+    cs = ctl.init(base, _obs(q, v, 0.0))
+    _, cs, _ = step(base, cs, _obs(q, v, 0.0), lib)
+    on = base.replace(command_ff=jnp.ones(2, f))
+    u0, _, i0 = step(base, cs, _obs(q, v, 0.001), lib)
+    u1, _, i1 = step(on, cs, _obs(q, v, 0.001), lib)
+    np.testing.assert_array_equal(np.asarray(u0), np.asarray(u1))  # constant command: no effect
+    ramp = base.replace(command=jnp.asarray([1.0, 1.0], f))
+    _, _, i0 = step(ramp, cs, _obs(q, v, 0.001), lib)
+    _, _, i1 = step(ramp.replace(command_ff=jnp.asarray([1.0, 0.0], f)), cs, _obs(q, v, 0.001), lib)
+    with jax.enable_x64(True):
+        kl, kr, D, _ = nominal.evaluate(jnp.asarray(q), jnp.asarray(v))
+        kin = kr if bool(cs.stance_right) else kl
+        yaw = float(kin.sole_st_yaw)  # the command's frame
+        a_world = rate * np.array([np.cos(yaw), np.sin(yaw)])
+        dqdd = jnp.zeros(nominal.nv).at[:2].set(jnp.asarray(a_world))
+        du, dlam = idyn.feedforward(D, jnp.zeros(nominal.nv), nominal.B(jnp.float64), kin.Jc, dqdd)
+    np.testing.assert_allclose(np.asarray(i1.u_ff) - np.asarray(i0.u_ff), np.asarray(du), atol=2e-3)
+    np.testing.assert_allclose(np.asarray(i1.lam) - np.asarray(i0.lam), np.asarray(dlam), atol=2e-2)
+    mass = float(np.sum(mj_model.body_mass))
+    dxy = np.asarray(i1.lam[:2]) - np.asarray(i0.lam[:2])
+    assert abs(np.linalg.norm(dxy) / (mass * rate) - 1.0) < 0.05
+    assert float(np.dot(dxy, a_world)) / (np.linalg.norm(dxy) * rate) > np.cos(np.radians(10))

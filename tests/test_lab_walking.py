@@ -59,9 +59,11 @@ def test_defaults_are_the_controllers(mj_model):
     for f in dataclasses.fields(Params):
         np.testing.assert_array_equal(np.asarray(getattr(ours, f.name)), np.asarray(getattr(nominal, f.name)), err_msg=f.name)
     kp = tuple(float(i) for i in range(1, 10))
-    c = config.WalkingControllerConfig(kp=kp, acc_ki=(0.5, 0.25), stance_foot_pd=True, foot_moment_cap=0.8)
+    c = config.WalkingControllerConfig(kp=kp, acc_ki=(0.5, 0.25), stance_foot_pd=True, foot_moment_cap=0.8,
+                                       command_ff=(1.0, 0.0))
     p = walking_params(c, nominal)
     assert float(p.foot_moment_cap) == pytest.approx(0.8)
+    assert np.asarray(p.command_ff).tolist() == [1.0, 0.0]
     np.testing.assert_array_equal(np.asarray(p.kp), kp)
     np.testing.assert_array_equal(np.asarray(p.kd), np.asarray(nominal.kd))
     assert np.asarray(p.acc_ki).tolist() == [0.5, 0.25] and float(p.stance_foot_pd) == 1.0

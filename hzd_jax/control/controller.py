@@ -42,6 +42,8 @@ One control step:
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
         qdd^d_xy = qdd*_xy - [k_p (p^a - p*) + k_v (v~ - v^d) + k_i I],  I <- gamma I + dt (v~ - v^d)
+    plus, with command_ff (ours, default off), the filtered command's rate command_ff * dv^d/dt
+    (zero for a constant command).
     NOTE the sign: the paper prints "+" for all three terms; with + the k_v term
     would accelerate a robot that is already too fast. The authors' released code
     subtracts the terms (negative feedback); we follow it. Constraints: stance sole
@@ -102,6 +104,13 @@ FOOT_MOMENT_CAP = 0.7
 # off: fell at 16.6 s; 0.5: 20 s (worst step error 1.03, min pelvis height 0.92 m); 0.25: 20 s (0.89,
 # 0.96 m). 0.25 m/s^2 = 0.1 m/s per 0.4 s step, the library's grid spacing. Constant commands pass unchanged.
 COMMAND_RATE = (0.25, 0.25)
+#: Feed-forward of the command filter's rate into the base acceleration target (x, y); 0 = off (the paper has no
+# such term). Measured on the joystick (the only schedule it affects): in MuJoCo C (1, 0) removes the x overshoot
+# after the ramps (0.131 -> 0.119; walk_c_joystick_command_ff.json); in MJX on an H100, 16 robots
+# (walk_gpu_h100_joystick_command_ff.json), with the paper's gains it cuts the worst x error 0.119 -> 0.039 but the
+# y error grows 0.104 -> 0.169 (0/16 within 0.1 either way); with swing foot pitch K_p 50 it takes 0/16 to 8/16.
+# Off by default: with the paper's gains it does not pass more robots.
+COMMAND_FF = (0.0, 0.0)
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
@@ -149,6 +158,9 @@ class Params:
         stance foot is left to the feedforward ("we leave the stance foot passive", Sec. III-A), and
         the PD uses the square (9, 9) Jacobian of the other nine motors; values between weight the
         stance foot's share of the minimum-norm solve
+    command_ff: (2,) feed-forward of the command filter's rate into the base x, y acceleration target
+        (Sec. IV-B's regulator): a_xy += command_ff * dv^d/dt; 0 (default): off. Ours, not the paper's;
+        a constant command is unaffected. See COMMAND_FF.
     foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
         foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
         force (1.0: eq. 4 as printed); 0.0: off
@@ -171,6 +183,7 @@ class Params:
     stance_foot_pd: jax.Array
     foot_moment_cap: jax.Array
     command_rate: jax.Array
+    command_ff: jax.Array
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -180,7 +193,7 @@ class Params:
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), foot_moment_cap=a(FOOT_MOMENT_CAP),
-                   command_rate=a(COMMAND_RATE))
+                   command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF))
 
 
 @_pytree
@@ -335,7 +348,8 @@ class WalkingController:
         # ---- 5. feedforward
         v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         ddq = gait.curve("ddq", stance_right, tau)[0]
-        a_xy = ddq[:2] - (params.acc_kp * (p_a - p_star) + params.acc_kv * (v_tilde - vd) + params.acc_ki * v_int)
+        a_cmd = params.command_ff * (vd - vd_prev) / self.control_dt  # the filtered command's rate
+        a_xy = ddq[:2] + a_cmd - (params.acc_kp * (p_a - p_star) + params.acc_kv * (v_tilde - vd) + params.acc_ki * v_int)
         qdd = ddq.at[:2].set(Rz @ a_xy)
         B = nm.B(dtype)
         u_ff, lam = idyn.feedforward(D, H, B, kin.Jc, qdd)
