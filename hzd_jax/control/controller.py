@@ -115,11 +115,14 @@ CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
 def _pytree(cls):
-    """Frozen dataclass whose fields are all pytree leaves (children)."""
+    """Frozen dataclass whose fields are all pytree leaves (children), in field order.
+
+    Registered with jax.tree_util.register_dataclass, whose flattening runs in C++: a jitted step
+    flattens Params, CtrlState and Obs on every call, which with Python flatten functions was
+    ~10 us of the one-robot step's dispatch (benchmarks/control_step.py)."""
     cls = dataclasses.dataclass(frozen=True)(cls)
     names = [f.name for f in dataclasses.fields(cls)]
-    jax.tree_util.register_pytree_node(
-        cls, lambda x: (tuple(getattr(x, n) for n in names), None), lambda _, c: cls(*c))
+    jax.tree_util.register_dataclass(cls, data_fields=names, meta_fields=[])
     cls.replace = lambda self, **kw: dataclasses.replace(self, **kw)
     return cls
 

@@ -46,7 +46,6 @@ class Gait:
         return bezier.evaluate_with_derivatives(c, jnp.clip(tau, 0.0, 1.0), jnp)
 
 
-@jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
 class GaitLibrary:
     """All gaits on a uniform (vx, vy) grid.
@@ -62,15 +61,6 @@ class GaitLibrary:
     vy_axis: tuple
     step_time: float
     model_hash: str = ""
-
-    def tree_flatten(self):
-        keys = tuple(sorted(self.coefs))
-        return tuple(self.coefs[k] for k in keys), (keys, self.vx_axis, self.vy_axis, self.step_time, self.model_hash)
-
-    @classmethod
-    def tree_unflatten(cls, aux, children):
-        keys, vx, vy, st, mh = aux
-        return cls(dict(zip(keys, children)), vx, vy, st, mh)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -99,6 +89,12 @@ class GaitLibrary:
 
         g = Gait(**{k: lerp(self.coefs[k]) for k in COEF_FIELDS})
         return g, cx | cy
+
+
+# leaves: the coefficient arrays in sorted-key order (a dict's); the grid axes, step time and model hash
+# are static. register_dataclass flattens in C++ (a jitted step flattens the library on every call).
+jax.tree_util.register_dataclass(GaitLibrary, data_fields=["coefs"],
+                                 meta_fields=["vx_axis", "vy_axis", "step_time", "model_hash"])
 
 
 def check_uniform(axis: np.ndarray, name: str, where: str) -> None:
