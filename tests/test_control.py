@@ -326,7 +326,8 @@ def test_command_rate_feedforward(mj_model, nominal, setup):
     q, v = random_states(mj_model, 1, seed=3, spread=0.0)[0]
     f = jnp.float32
     rate = 0.25
-    base = Params.default(nominal, command=(0.2, -0.1)).replace(command_rate=jnp.full(2, rate, f))
+    base = Params.default(nominal, command=(0.2, -0.1)).replace(command_rate=jnp.full(2, rate, f),
+                                                                command_ff=jnp.zeros(2, f))
     cs = ctl.init(base, _obs(q, v, 0.0))
     _, cs, _ = step(base, cs, _obs(q, v, 0.0), lib)
     on = base.replace(command_ff=jnp.ones(2, f))

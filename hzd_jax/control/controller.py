@@ -42,7 +42,7 @@ One control step:
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
         qdd^d_xy = qdd*_xy - [k_p (p^a - p*) + k_v (v~ - v^d) + k_i I],  I <- gamma I + dt (v~ - v^d)
-    plus, with command_ff (ours, default off), the filtered command's rate command_ff * dv^d/dt
+    plus, with command_ff (ours; default (1, 0)), the filtered command's rate command_ff * dv^d/dt
     (zero for a constant command).
     NOTE the sign: the paper prints "+" for all three terms; with + the k_v term
     would accelerate a robot that is already too fast. The authors' released code
@@ -103,14 +103,16 @@ FOOT_MOMENT_CAP = 0.7
 # shaping. MuJoCo C, the issue's joystick schedule (steps 0 -> 0.5 -> (0.5, 0.3) -> (-0.3, 0) every 5 s):
 # off: fell at 16.6 s; 0.5: 20 s (worst step error 1.03, min pelvis height 0.92 m); 0.25: 20 s (0.89,
 # 0.96 m). 0.25 m/s^2 = 0.1 m/s per 0.4 s step, the library's grid spacing. Constant commands pass unchanged.
-COMMAND_RATE = (0.25, 0.25)
+# y: 0.125 (sixth pass): a y ramp at 0.25 excited the lateral mode once the x overshoot was gone (COMMAND_FF).
+COMMAND_RATE = (0.25, 0.125)
 #: Feed-forward of the command filter's rate into the base acceleration target (x, y); 0 = off (the paper has no
-# such term). Measured on the joystick (the only schedule it affects): in MuJoCo C (1, 0) removes the x overshoot
-# after the ramps (0.131 -> 0.119; walk_c_joystick_command_ff.json); in MJX on an H100, 16 robots
-# (walk_gpu_h100_joystick_command_ff.json), with the paper's gains it cuts the worst x error 0.119 -> 0.039 but the
-# y error grows 0.104 -> 0.169 (0/16 within 0.1 either way); with swing foot pitch K_p 50 it takes 0/16 to 8/16.
-# Off by default: with the paper's gains it does not pass more robots.
-COMMAND_FF = (0.0, 0.0)
+# such term; ours). It affects only a changing command (the joystick). With it off, the x integral (k_i,x 1.9)
+# winds up while the robot lags a ramp and overshoots after it (0.5 -> 0.60 m/s). Measured on the joystick
+# (walk_c_joystick_command_ff.json, walk_gpu_h100_joystick_command_ff.json, walk_mjx_cpu_joystick_rate_y.json):
+# MuJoCo C with the y rate 0.25: off 0.131, (1, 0) 0.119, (1, 1) 0.135; on an H100 (16 robots, paper gains)
+# (1, 0) cuts the worst x error 0.119 -> 0.039 but the y error grows 0.104 -> 0.169. With (1, 0) and the y rate
+# 0.125: MuJoCo C 0.065; MJX CPU: see the control README (sixth pass).
+COMMAND_FF = (1.0, 0.0)
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
@@ -162,8 +164,8 @@ class Params:
         the PD uses the square (9, 9) Jacobian of the other nine motors; values between weight the
         stance foot's share of the minimum-norm solve
     command_ff: (2,) feed-forward of the command filter's rate into the base x, y acceleration target
-        (Sec. IV-B's regulator): a_xy += command_ff * dv^d/dt; 0 (default): off. Ours, not the paper's;
-        a constant command is unaffected. See COMMAND_FF.
+        (Sec. IV-B's regulator): a_xy += command_ff * dv^d/dt; 0: off; default COMMAND_FF (1, 0). Ours, not
+        the paper's; a constant command is unaffected.
     foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
         foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
         force (1.0: eq. 4 as printed); 0.0: off

@@ -165,7 +165,7 @@ class WalkingControllerConfig(_Strict):
         eq. 4, (l/2) lambda_z (1 = as printed, 0 = no bound).
     command_rate: (x, y) slew-rate limit of the commanded velocity the controller uses [m/s^2] (0 = off).
     command_ff: (x, y) feed-forward of that filtered command's rate into the base acceleration target [-]
-        (0 = off; ours, not the paper's).
+        (0 = off; ours, not the paper's; affects only a changing command).
     """
 
     kind: Literal["walking"] = "walking"
@@ -184,8 +184,8 @@ class WalkingControllerConfig(_Strict):
     tau_max: float = Field(1.0, gt=0, le=3)
     stance_foot_pd: bool = False
     foot_moment_cap: float = Field(0.7, ge=0, le=1)  # = controller.FOOT_MOMENT_CAP
-    command_rate: tuple[Annotated[float, Field(ge=0, le=100)], Annotated[float, Field(ge=0, le=100)]] = (0.25, 0.25)
-    command_ff: tuple[Annotated[float, Field(ge=0, le=2)], Annotated[float, Field(ge=0, le=2)]] = (0.0, 0.0)
+    command_rate: tuple[Annotated[float, Field(ge=0, le=100)], Annotated[float, Field(ge=0, le=100)]] = (0.25, 0.125)  # = controller.COMMAND_RATE
+    command_ff: tuple[Annotated[float, Field(ge=0, le=2)], Annotated[float, Field(ge=0, le=2)]] = (1.0, 0.0)  # = controller.COMMAND_FF
 
 
 #: The controller union (discriminated by `kind`).
