@@ -11,9 +11,13 @@ foot's pitch). The swing foot's absolute pitch is y_8 = sole pitch, so
     yddot_8 = J_8(q) qacc + Jdot_8 qdot,
 
 and J_8,j (qacc_j - qdd^d_j) is joint j's share of the output acceleration the feedforward did not plan.
-Printed per phase bin (mean over the steps after t0): the output error y_8, its rate, the acceleration
-shares of the pitch chain (pelvis pitch, swing hip pitch, knee, shin spring, tarsus, heel spring, foot),
-the PD's share J_8 (qacc(u) - qacc(u_ff)), and the swing foot's torques u_ff, u, u* [N m, motor side].
+Printed per phase bin (mean over the steps after t0): the output error y_8, its rate, its acceleration
+(yddot) and the residual of the account below, the acceleration shares of the pitch chain (pelvis,
+swing hip pitch, knee, shin spring, tarsus, heel spring, foot), the PD's share J_8 (qacc(u) - qacc(u_ff))
+and that of the foot pitch's own PD term alone (pd_own), the swing foot's torques u_ff, u, u* [N m,
+motor side], and t_*: the swing foot joint torque [N m] that each output's PD term K_p,i y_i + K_d,i dy_i
+puts on the swing foot motor through -(dy/dq_m)^-1 (eq. 21; stance foot passive, the default). The run's
+gains are given by --kp / --kd.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ def main(argv=None):
     import jax.numpy as jnp
     import mujoco
 
+    from hzd_jax.commands.walk import check_gains, parse_gains
     from hzd_jax.control import inverse_dynamics as idyn
     from hzd_jax.control.controller import PAPER_KD, PAPER_KP, WalkingController
     from hzd_jax.control.gaits import load_gaits
@@ -77,8 +82,8 @@ def main(argv=None):
     n = len(t) if alive.all() else int(np.argmin(alive))
     lim = m.actuator_ctrlrange[:, 1]
     gear = m.actuator_gear[:, 0]
-    kp = np.asarray(a.kp.split(","), float) if a.kp else np.asarray(PAPER_KP)
-    kd = np.asarray(a.kd.split(","), float) if a.kd else np.asarray(PAPER_KD)
+    kp = check_gains(parse_gains(a.kp, "--kp"), "--kp", a.kp) if a.kp else np.asarray(PAPER_KP)
+    kd = check_gains(parse_gains(a.kd, "--kd"), "--kd", a.kd) if a.kd else np.asarray(PAPER_KD)
     rows = []
     for k in range(1, n):  # row k's ctrl was computed from the state after row k-1's physics
         if t[k] < a.t0:
@@ -93,8 +98,8 @@ def main(argv=None):
         acc = {}
         e = kp * z["info.y"][k] + kd * z["info.dy"][k]  # the PD terms K_p y + K_d dy of eq. 21
         M = np.asarray(pd_map(jnp.asarray(q, jnp.float32), st), float)
-        foot_i = spec.ACTUATOR_NAMES.index(f"{sw}_foot")
-        tau_foot = M[foot_i] * e  # swing foot joint torque [N m] from each output's PD term
+        foot = spec.ACTUATOR_NAMES.index(f"{sw}_foot")
+        tau_foot = M[foot] * e  # swing foot joint torque [N m] from each output's PD term
         u_own = z["info.u_ff"][k] + M[:, 8] * e[8] / gear
         for name, u in (("u", ctrl[k]), ("ff", np.clip(z["info.u_ff"][k], -lim, lim)), ("plan", np.clip(u_plan, -lim, lim)),
                         ("own", np.clip(u_own, -lim, lim))):
@@ -106,7 +111,6 @@ def main(argv=None):
             i = spec.qvel_index(sw, j)
             share[j] = float(J8[i] * (acc["ff"][i] - qdd[i]))
         share["other"] = float(J8 @ (acc["ff"] - qdd)) - sum(share.values())
-        foot = spec.ACTUATOR_NAMES.index(f"{sw}_foot")
         yd8 = J8 @ v  # actual output rate; its difference over rows is yddot (below)
         rows.append(dict(tau=tau, y=float(z["info.y"][k, 8]), dy=float(z["info.dy"][k, 8]), yd8=float(yd8),
                          yddot=0.0, resid=0.0,
@@ -116,8 +120,9 @@ def main(argv=None):
                          **{f"t_{SHORT[i]}": float(tau_foot[i]) for i in range(9)}))
     keys = list(rows[0])
     arr = np.array([[r[k2] for k2 in keys] for r in rows])
-    # yddot_8 by central differences of the actual rate (rows in one step only); resid = what the plan's
-    # qdd* does at the current state beyond the desired output acceleration: J_8 qdd^d + Jdot_8 qdot - ydd^d
+    # yddot_8 by central differences of the actual rate (rows inside one step only); resid closes the account,
+    # yddot - ydd^d - pd - sum(s_*) = J_8 qdd^d + Jdot_8 qdot - ydd^d: how far the plan's qdd* at the current
+    # state is from the desired output acceleration
     dtc = float(t[1] - t[0])
     col = {k2: j for j, k2 in enumerate(keys)}
     yd_rate = arr[:, col["yd8"]]
