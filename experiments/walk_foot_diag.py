@@ -37,8 +37,7 @@ def main(argv=None):
     import jax.numpy as jnp
     import mujoco
 
-    from hzd_jax.commands.walk import check_gains, parse_gains
-    from hzd_jax.control import inverse_dynamics as idyn
+    from hzd_jax.commands.walk import parse_gains
     from hzd_jax.control.controller import PAPER_KD, PAPER_KP, WalkingController
     from hzd_jax.control.gaits import load_gaits
     from hzd_jax.control.nominal import NominalModel
@@ -65,12 +64,10 @@ def main(argv=None):
 
     @jax.jit
     def pd_map(q, st):
-        """(10, 9) joint-side torque per unit output PD term e_i, -(dy/dq_m)^+ (stance foot passive, the default)."""
+        """(10, 9) joint-side torque per unit output PD term e_i (the controller's eq. 21; stance foot passive,
+        the default)."""
         kin = nm.kinematics(q, st)
-        Jm = ctl.manifold_output_jacobian(kin)
-        foot = jnp.where(st, ctl.foot_right, ctl.foot_left)
-        w = jnp.ones(Jm.shape[1], q.dtype).at[foot].set(0.0)
-        return jax.vmap(lambda e: -w * idyn.min_norm_solve(Jm * w[None, :], e), out_axes=1)(jnp.eye(9, dtype=q.dtype))
+        return jax.vmap(lambda e: ctl.pd_torque(kin, st, 0.0, e), out_axes=1)(jnp.eye(9, dtype=q.dtype))
 
     @jax.jit
     def plan(v_last, st, tau):
@@ -82,8 +79,8 @@ def main(argv=None):
     n = len(t) if alive.all() else int(np.argmin(alive))
     lim = m.actuator_ctrlrange[:, 1]
     gear = m.actuator_gear[:, 0]
-    kp = check_gains(parse_gains(a.kp, "--kp"), "--kp", a.kp) if a.kp else np.asarray(PAPER_KP)
-    kd = check_gains(parse_gains(a.kd, "--kd"), "--kd", a.kd) if a.kd else np.asarray(PAPER_KD)
+    kp = parse_gains(a.kp, "--kp") if a.kp else np.asarray(PAPER_KP)
+    kd = parse_gains(a.kd, "--kd") if a.kd else np.asarray(PAPER_KD)
     rows = []
     for k in range(1, n):  # row k's ctrl was computed from the state after row k-1's physics
         if t[k] < a.t0:

@@ -360,12 +360,9 @@ class WalkingController:
         u_ff, lam = idyn.feedforward(D, H, B, kin.Jc, qdd)
 
         # ---- 6. PD on the stance manifold
-        Jm = self.manifold_output_jacobian(kin)
         e = params.kp * y + params.kd * dy
         foot = jnp.where(stance_right, self.foot_right, self.foot_left)
-        sqrt_w = jnp.ones(Jm.shape[1], dtype).at[foot].set(jnp.sqrt(jnp.clip(params.stance_foot_pd, 0.0, 1.0)))
-        tau_pd = -sqrt_w * idyn.min_norm_solve(Jm * sqrt_w[None, :], e)  # W^1/2 pinv(Jm W^1/2) e
-        u = u_ff + tau_pd / jnp.asarray(nm.gear, dtype)
+        u = u_ff + self.pd_torque(kin, stance_right, params.stance_foot_pd, e) / jnp.asarray(nm.gear, dtype)
 
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
         lim = params.torque_limit
@@ -380,6 +377,14 @@ class WalkingController:
         info = Info(tau=tau, stance_right=stance_right, impact=impact, y=y, dy=dy, ya=kin.y, yd=yd,
                     u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
         return ctrl, new, info
+
+    def pd_torque(self, kin, stance_right, stance_foot_pd, e):
+        """Eq. 21's joint-side PD torque (10,) for the output PD terms e = K_p y + K_d dy (9,):
+        -W^1/2 pinv(dy/dq_m W^1/2) e, W = 1 except stance_foot_pd (clipped to [0, 1]) at the stance foot."""
+        Jm = self.manifold_output_jacobian(kin)
+        foot = jnp.where(stance_right, self.foot_right, self.foot_left)
+        sqrt_w = jnp.ones(Jm.shape[1], e.dtype).at[foot].set(jnp.sqrt(jnp.clip(stance_foot_pd, 0.0, 1.0)))
+        return -sqrt_w * idyn.min_norm_solve(Jm * sqrt_w[None, :], e)
 
     def manifold_output_jacobian(self, kin):
         """dy/dq_m (9, 10): outputs w.r.t. the motor joints with the stance sole flat (6 dof),

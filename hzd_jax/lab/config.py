@@ -184,8 +184,8 @@ class WalkingControllerConfig(_Strict):
     tau_max: float = Field(1.0, gt=0, le=3)
     stance_foot_pd: bool = False
     foot_moment_cap: float = Field(0.7, ge=0, le=1)  # = controller.FOOT_MOMENT_CAP
-    command_rate: tuple[Annotated[float, Field(ge=0, le=100)], Annotated[float, Field(ge=0, le=100)]] = (0.25, 0.125)  # = controller.COMMAND_RATE
-    command_ff: tuple[Annotated[float, Field(ge=0, le=2)], Annotated[float, Field(ge=0, le=2)]] = (1.0, 0.0)  # = controller.COMMAND_FF
+    command_rate: _Pair = (0.25, 0.125)  # = controller.COMMAND_RATE
+    command_ff: _Pair = (1.0, 0.0)  # = controller.COMMAND_FF
 
 
 #: The controller union (discriminated by `kind`).
