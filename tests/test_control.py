@@ -346,6 +346,11 @@ def test_command_rate_feedforward(mj_model, nominal, setup):
         du, dlam = idyn.feedforward(D, jnp.zeros(nominal.nv), nominal.B(jnp.float64), kin.Jc, dqdd)
     np.testing.assert_allclose(np.asarray(i1.u_ff) - np.asarray(i0.u_ff), np.asarray(du), atol=2e-3)
     np.testing.assert_allclose(np.asarray(i1.lam) - np.asarray(i0.lam), np.asarray(dlam), atol=2e-2)
+    # an axis whose filter is off passes a command step unfiltered, and the feed-forward stays 0 there
+    off = ramp.replace(command_rate=jnp.asarray([0.0, rate], f))
+    _, _, j0 = step(off, cs, _obs(q, v, 0.001), lib)
+    _, _, j1 = step(off.replace(command_ff=jnp.asarray([1.0, 0.0], f)), cs, _obs(q, v, 0.001), lib)
+    np.testing.assert_array_equal(np.asarray(j1.u_ff), np.asarray(j0.u_ff))
     mass = float(np.sum(mj_model.body_mass))
     dxy = np.asarray(i1.lam[:2]) - np.asarray(i0.lam[:2])
     assert abs(np.linalg.norm(dxy) / (mass * rate) - 1.0) < 0.05

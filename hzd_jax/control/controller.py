@@ -353,7 +353,9 @@ class WalkingController:
         # ---- 5. feedforward
         v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         ddq = gait.curve("ddq", stance_right, tau)[0]
-        a_cmd = params.command_ff * (vd - vd_prev) / self.control_dt  # the filtered command's rate
+        # the filtered command's rate; on an axis whose filter is off (command_rate 0) vd_lim = vd_prev, so a
+        # command step is not differentiated into a one-period spike
+        a_cmd = params.command_ff * (vd_lim - vd_prev) / self.control_dt
         a_xy = ddq[:2] + a_cmd - (params.acc_kp * (p_a - p_star) + params.acc_kv * (v_tilde - vd) + params.acc_ki * v_int)
         qdd = ddq.at[:2].set(Rz @ a_xy)
         B = nm.B(dtype)
