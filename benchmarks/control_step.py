@@ -2,7 +2,8 @@
 
     python -m benchmarks.control_step [--gait PATH] [--batch 1024] [--reps 200] [--out FILE]
 
-Measures: compile time (lower().compile()) and run time per call for one robot;
+Measures: compile time (lower().compile()) and run time per call for one robot, as
+WalkingController.step (all inputs pytrees) and as RealtimeStep (fixed gains and library, flat state);
 the same for jit(vmap(step)) over a batch (cost per robot = time / batch); and,
 for the record of the design choice in control/nominal.py, the kinematics of the
 step done two ways: jax.jacfwd of the scalar tree code vs the geometric assembly
@@ -40,6 +41,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--gait", help="gait or library file (default: random coefficients; speed does not depend on values)")
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--reps", type=int, default=200)
+    ap.add_argument("--blocks", type=int, default=5, help="one-robot timings: best of this many blocks of --reps calls")
     ap.add_argument("--skip-alternatives", action="store_true")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
@@ -58,8 +60,17 @@ def main(argv=None) -> dict:
     obs = Obs(jnp.asarray(m.key("stand").qpos, f32), jnp.zeros(m.nv, f32), jnp.asarray(0.1, f32))
     cs = ctl.init(p, obs)
     res = {"benchmark": "control_step", "environment": environment(), "gait": a.gait}
-    res["one_robot"] = time_jit(ctl.step, (p, cs, obs, lib), a.reps)
+    res["one_robot"] = time_jit(ctl.step, (p, cs, obs, lib), a.reps, a.blocks)
     print("one robot:", res["one_robot"], flush=True)
+    # the same step for a fixed controller: gains and library compiled in, state as one flat vector
+    # (hzd_jax/control/realtime.py); arguments 5 leaves instead of 35, results 2 instead of 24
+    from hzd_jax.control.realtime import RealtimeStep
+
+    rt = RealtimeStep(ctl, p, lib)
+    rargs = (rt.init(obs.qpos, obs.qvel, obs.time), obs.qpos, obs.qvel, obs.time, p.command)
+    res["one_robot_realtime"] = time_jit(lambda *x: rt(*x), rargs, a.reps, a.blocks)
+    res["one_robot_realtime"]["speedup_vs_one_robot"] = res["one_robot"]["run_us"] / res["one_robot_realtime"]["run_us"]
+    print("one robot, RealtimeStep:", res["one_robot_realtime"], flush=True)
 
     B = a.batch
     bt = lambda x: jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (B,) + v.shape), x)  # noqa: E731

@@ -229,6 +229,35 @@ def test_batch_matches_unbatched_and_compiles_once(mj_model, nominal, setup):
     assert step._cache_size() == 1
 
 
+def test_realtime_step_matches_step_and_compiles_once(mj_model, nominal, setup):
+    """RealtimeStep (gains and library compiled in, flat state) computes what controller.step computes,
+    state included, over several control periods with an impact; new values do not recompile."""
+    from hzd_jax.control.realtime import RealtimeStep
+
+    ctl, lib, step = setup
+    ps, obs = _batch(nominal, mj_model, n=4, seed=7)
+    p = ps[0]
+    rt = RealtimeStep(ctl, p, lib)
+    cs = ctl.init(p, _obs(obs[0].qpos, obs[0].qvel, 0.0), v_last=(0.1, -0.05))
+    flat = rt.init(obs[0].qpos, obs[0].qvel, 0.0, v_last=(0.1, -0.05), command=p.command)
+    leaves = lambda c: [np.asarray(x, float) for x in jax.tree_util.tree_leaves(c)]  # noqa: E731
+    for a, b in zip(leaves(rt.state(flat)), leaves(cs)):
+        np.testing.assert_array_equal(a, b)
+    impacts = 0
+    for k, o in enumerate(obs):
+        t = 0.1 + 0.15 * k  # crosses tau_max: at least one impact
+        cmd = jnp.asarray([0.2 * k, -0.1], jnp.float32)
+        u, cs, _ = step(p.replace(command=cmd), cs, _obs(o.qpos, o.qvel, t), lib)
+        ur, flat = rt(flat, o.qpos, o.qvel, jnp.asarray(t, jnp.float32), cmd)
+        scale = 1 + np.abs(np.asarray(u)).max()
+        np.testing.assert_allclose(np.asarray(ur), np.asarray(u), atol=2e-4 * scale)
+        for a, b in zip(leaves(rt.state(flat)), leaves(cs)):
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+        impacts = int(cs.n_steps)
+    assert impacts >= 1
+    assert rt._step._cache_size() == 1
+
+
 @pytest.mark.slow
 def test_lab_adapter_matches_controller(mj_model, nominal, setup):
     """The lab-interface wrapper gives the controller's torques with the lab Obs's command."""
