@@ -278,6 +278,28 @@ def test_lab_adapter_matches_controller(mj_model, nominal, setup):
     assert float(linfo.phase) == pytest.approx(float(info.tau))
 
 
+@pytest.mark.parametrize("lam", [0.9 * np.exp(1j * 2 * np.pi / 6), 1.05 * np.exp(1j * 2 * np.pi / 7), 0.6 + 0j])
+def test_step_mode_recovers_a_known_return_map(lam):
+    """step_mode on a synthetic second-order return map with known roots (plus a left/right alternation,
+    an offset and small noise) returns the dominant root's modulus and period."""
+    from hzd_jax.control.metrics import step_mode
+
+    if lam.imag:  # roots lam and its conjugate
+        a, b = float(2 * lam.real), -float(abs(lam) ** 2)
+    else:  # real roots lam and 0.1
+        a, b = float(lam.real) + 0.1, -0.1 * float(lam.real)
+    rng = np.random.default_rng(1)
+    v = [0.3, 0.4, 0.25, 0.4]  # a kicked start (skipped by step_mode's skip=3), then the map
+    for k in range(4, 60):
+        v.append(a * (v[-1] - 0.3) + b * (v[-2] - 0.3) + 0.3 + 0.01 * (-1) ** k + rng.normal(0, 2e-3))
+    m = step_mode(v)
+    assert m["eig_abs"] == pytest.approx(abs(lam), abs=0.03)
+    if lam.imag:
+        assert m["period_steps"] == pytest.approx(2 * np.pi / np.angle(lam), rel=0.1)
+    else:
+        assert m["period_steps"] is None
+
+
 def test_velocity_error_is_judged_after_each_command_change():
     """summarize(): a step counts when it ends > 3 s after the start and after the last command change;
     a synthetic record walks at exactly the command except for a transient after a 0 -> 0.5 m/s change at 5 s."""

@@ -64,6 +64,32 @@ def settled_mask(rec, t_end) -> np.ndarray:
     return t_end - last > SETTLE_TIME
 
 
+def step_mode(v, skip: int = 3) -> dict:
+    """The slowest step-to-step mode of one velocity component, identified from a constant-command run.
+
+    v: (n,) step-averaged velocities, one per step (one axis). Fits the second-order return map
+        v_{k+1} = a v_k + b v_{k-1} + c (-1)^k + d
+    by least squares (c: the left/right alternation of a two-domain gait) after the first `skip` steps,
+    and returns the larger root lambda of z^2 - a z - b: |lambda| < 1 is a decaying mode, > 1 a growing
+    one; period_steps = 2 pi / arg(lambda) (None for a real root). A reduced-order estimate of the
+    walking cycle's dominant Floquet multiplier per step, from one axis; meaningful only where the run is
+    excited enough for the residual to be well below the oscillation (`resid` vs `amplitude`).
+    """
+    v = np.asarray(v, float)[skip:]
+    if len(v) < 8:
+        return {"eig_abs": float("nan"), "period_steps": None, "a": float("nan"), "b": float("nan"),
+                "resid": float("nan"), "amplitude": float("nan"), "n": int(len(v))}
+    k = np.arange(2, len(v))
+    A = np.stack([v[k - 1], v[k - 2], (-1.0) ** k, np.ones(len(k))], 1)
+    coef, *_ = np.linalg.lstsq(A, v[k], rcond=None)
+    a, b = float(coef[0]), float(coef[1])
+    roots = np.roots([1.0, -a, -b])
+    lam = roots[np.argmax(np.abs(roots))]
+    ang = abs(float(np.angle(lam)))
+    return {"eig_abs": float(abs(lam)), "period_steps": float(2 * np.pi / ang) if ang > 1e-6 else None,
+            "a": a, "b": b, "resid": float(np.std(v[k] - A @ coef)), "amplitude": float(np.std(v)), "n": int(len(v))}
+
+
 def summarize(rec, dt: float, seconds: float) -> dict:
     """The `hzd walk` summary: survived, seconds_walked, velocity_error, output_rms, peak_torque, ..."""
     alive = np.asarray(rec.alive, bool)
@@ -111,4 +137,4 @@ def summarize(rec, dt: float, seconds: float) -> dict:
     }
 
 
-__all__ = ["summarize", "step_velocities", "stride_heading", "settled_mask", "heading", "SETTLE_TIME"]
+__all__ = ["summarize", "step_mode", "step_velocities", "stride_heading", "settled_mask", "heading", "SETTLE_TIME"]
