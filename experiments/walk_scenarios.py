@@ -59,24 +59,28 @@ def main(argv=None):
     ap.add_argument("--variants", default='{"paper": {}}',
                     help='JSON {name: {Params field: value}}, e.g. \'{"paper": {}, "fp_y_0.05": {"fp_kp": [0.1, 0.05]}}\'')
     ap.add_argument("--plant-damping", default=None, help=PLANT_DAMPING_HELP)
+    ap.add_argument("--float64", action="store_true",
+                    help="run the controller in float64 (gains, library, measurements), not the fast path's float32")
     a = ap.parse_args(argv)
+    if a.float64:
+        jax.config.update("jax_enable_x64", True)
+    f32 = jnp.float64 if a.float64 else jnp.float32  # the controller's dtype
     m = assets.load_model("flat")
     mh = assets.file_hash()
     nm = NominalModel.from_mjmodel(m)  # the controller's model: before any plant change
     plant_damping = apply_joint_damping(m, a.plant_damping)
     if a.library:
-        sources = {"library": load_gaits(a.library, mh) + (a.library,)}
+        sources = {"library": load_gaits(a.library, mh, dtype=f32) + (a.library,)}
     else:
         files = sorted(Path(a.gaits).glob("*.npz"))
         if not files:
             raise FileNotFoundError(f"no gait files in {a.gaits}")
         sources = {}
         for f in files:
-            lib, x0 = load_gaits(f, mh)
+            lib, x0 = load_gaits(f, mh, dtype=f32)
             sources[str(f)] = (lib, x0, str(f))
     ctl = WalkingController(nm, 0.4)
-    base = Params.default(nm)
-    f32 = jnp.float32
+    base = Params.default(nm, dtype=f32)
     variants = {name: base.replace(**{k: jnp.asarray(v, f32) for k, v in ov.items()})
                 for name, ov in json.loads(a.variants).items()}
     step = jax.jit(ctl.step)
@@ -105,7 +109,7 @@ def main(argv=None):
             rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)), step_fn=step)
             s = summarize(rec, ctl.control_dt, a.seconds)
             s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco",
-                     plant_damping=plant_damping)
+                     plant_damping=plant_damping, controller_dtype=jnp.dtype(f32).name)
             results[rid] = s
             print(f"{rid}: walked {s['seconds_walked']:.2f} s ({s['n_steps']} steps), gait {Path(src).name}, "
                   f"velocity error {s['velocity_error']:.3f}", flush=True)
