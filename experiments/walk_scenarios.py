@@ -64,24 +64,24 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.float64:
         jax.config.update("jax_enable_x64", True)
-    f32 = jnp.float64 if a.float64 else jnp.float32  # the controller's dtype
+    fdt = jnp.float64 if a.float64 else jnp.float32  # the controller's dtype
     m = assets.load_model("flat")
     mh = assets.file_hash()
     nm = NominalModel.from_mjmodel(m)  # the controller's model: before any plant change
     plant_damping = apply_joint_damping(m, a.plant_damping)
     if a.library:
-        sources = {"library": load_gaits(a.library, mh, dtype=f32) + (a.library,)}
+        sources = {"library": load_gaits(a.library, mh, dtype=fdt) + (a.library,)}
     else:
         files = sorted(Path(a.gaits).glob("*.npz"))
         if not files:
             raise FileNotFoundError(f"no gait files in {a.gaits}")
         sources = {}
         for f in files:
-            lib, x0 = load_gaits(f, mh, dtype=f32)
+            lib, x0 = load_gaits(f, mh, dtype=fdt)
             sources[str(f)] = (lib, x0, str(f))
     ctl = WalkingController(nm, 0.4)
-    base = Params.default(nm, dtype=f32)
-    variants = {name: base.replace(**{k: jnp.asarray(v, f32) for k, v in ov.items()})
+    base = Params.default(nm, dtype=fdt)
+    variants = {name: base.replace(**{k: jnp.asarray(v, fdt) for k, v in ov.items()})
                 for name, ov in json.loads(a.variants).items()}
     step = jax.jit(ctl.step)
     out = Path(a.out)
@@ -89,7 +89,7 @@ def main(argv=None):
     names = a.only.split(",") if a.only else list(SCENARIOS)
     for name in names:
         segs = SCENARIOS[name]
-        sched = Schedule(jnp.asarray([s[0] for s in segs], f32), jnp.asarray([[s[1], s[2]] for s in segs], f32))
+        sched = Schedule(jnp.asarray([s[0] for s in segs], fdt), jnp.asarray([[s[1], s[2]] for s in segs], fdt))
         v0 = np.asarray(segs[0][1:], float)
         # the gait source: the library, or the single gait nearest to the first command
         key = min(sources, key=lambda k: np.hypot(sources[k][0].vx_axis[0] - v0[0], sources[k][0].vy_axis[0] - v0[1])) \
@@ -103,13 +103,13 @@ def main(argv=None):
             x0 = nearest_x0(lib, x0s, *v0)
             d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
             mujoco.mj_forward(m, d)
-            p = p.replace(command=jnp.asarray(v0, f32))
-            obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
+            p = p.replace(command=jnp.asarray(v0, fdt))
+            obs0 = Obs(jnp.asarray(d.qpos, fdt), jnp.asarray(d.qvel, fdt), jnp.zeros((), fdt))
             cs = ctl.init(p, obs0, v_last=clip_to_grid(lib, v0))
             rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)), step_fn=step)
             s = summarize(rec, ctl.control_dt, a.seconds)
             s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco",
-                     plant_damping=plant_damping, controller_dtype=jnp.dtype(f32).name)
+                     plant_damping=plant_damping, controller_dtype=jnp.dtype(fdt).name)
             results[rid] = s
             print(f"{rid}: walked {s['seconds_walked']:.2f} s ({s['n_steps']} steps), gait {Path(src).name}, "
                   f"velocity error {s['velocity_error']:.3f}", flush=True)

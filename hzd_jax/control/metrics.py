@@ -65,7 +65,7 @@ def settled_mask(rec, t_end) -> np.ndarray:
 
 
 def step_mode(v, skip: int = 3) -> dict:
-    """The slowest step-to-step mode of one velocity component, identified from a constant-command run.
+    """The dominant (largest-modulus) step-to-step mode of one velocity component, from a constant-command run.
 
     v: (n,) step-averaged velocities, one per step (one axis). Fits the second-order return map
         v_{k+1} = a v_k + b v_{k-1} + c (-1)^k + d
