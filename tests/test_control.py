@@ -327,6 +327,10 @@ def test_velocity_error_is_judged_after_each_command_change():
     assert abs(s["velocity_error_unsettled"] - 0.4) < 1e-9
     judged = [x["t"] for x in s["step_velocities"] if x["judged"]]
     assert judged and all(3.0 < x <= 5.0 or x > 8.0 for x in judged) and any(x > 8.0 for x in judged)
+    assert s["step_mode"] is None  # the command changes: no return map to fit
+    rec.command = np.full((n, 2), 0.5)
+    s2 = summarize(rec, dt, n * dt)
+    assert set(s2["step_mode"]) == {"x", "y"} and s2["step_mode"]["x"]["n"] == len(s2["step_velocities"]) - 3
 
 
 def test_step_velocity_of_the_planned_gaits_is_their_command():

@@ -115,6 +115,11 @@ def summarize(rec, dt: float, seconds: float) -> dict:
         verr = verr_mean = nan
         verr_axes = [nan] * 2
     verr_all = float(np.max(np.linalg.norm(err_all[late], axis=1))) if late.any() else nan
+    # the step-to-step modes of a constant-command run (None when the command changes)
+    cmd = np.asarray(rec.command)[sl]
+    v_steps = np.array([v for _, v, _ in steps]).reshape(-1, 2)
+    modes = ({ax: step_mode(v_steps[:, i]) for i, ax in enumerate("xy")}
+             if len(cmd) and np.all(cmd == cmd[0]) else None)
     return {
         "survived": survived,
         "seconds_walked": float(walked),
@@ -132,6 +137,7 @@ def summarize(rec, dt: float, seconds: float) -> dict:
         "pelvis_height_min": float(np.min(np.asarray(rec.qpos)[sl, 2])),
         "fall_height": FALL_HEIGHT,
         "nan": bool(not np.all(np.isfinite(np.asarray(rec.qpos)))),
+        "step_mode": modes,
         "step_velocities": [{"t": t, "v": v.tolist(), "command": c.tolist(), "judged": bool(j)}
                             for (t, v, c), j in zip(steps, settled)],
     }
