@@ -53,15 +53,14 @@ def window(lib, x0, vx, vy, name):
 def main(argv=None):
     import jax
     import jax.numpy as jnp
-    import mujoco
     import numpy as np
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
-    from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
-    from hzd_jax.control.metrics import step_mode, summarize
+    from experiments.walk_scenarios import run_from_gait
+    from hzd_jax.control.controller import Params, WalkingController
+    from hzd_jax.control.gaits import load_gaits
     from hzd_jax.control.nominal import NominalModel
-    from hzd_jax.control.rollout import Schedule, rollout_mujoco
+    from hzd_jax.control.rollout import Schedule
     from hzd_jax.model import assets
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -90,20 +89,9 @@ def main(argv=None):
                 continue
             lib, x0s = window(lib_all, x0_all, vx, vy, n)
             v0 = np.array([vx, vy], float)
-            p = Params.default(nm).replace(command=jnp.asarray(v0, f32))
             sched = Schedule(jnp.zeros(1, f32), jnp.asarray([v0], f32))
-            d = mujoco.MjData(m)
-            x0 = nearest_x0(lib, x0s, vx, vy)
-            d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
-            mujoco.mj_forward(m, d)
-            obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
-            cs = ctl.init(p, obs0, v_last=clip_to_grid(lib, v0))
-            # jit once per window shape: a 1 x 1 library is another static shape
-            rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)),
-                                 step_fn=step)
-            s = summarize(rec, ctl.control_dt, a.seconds)
-            sv = s["step_velocities"]
-            s["step_mode"] = {ax: step_mode([x["v"][i] for x in sv]) for i, ax in enumerate("xy")}
+            # `step` compiles once per window shape (the library's grid is static)
+            _, s = run_from_gait(ctl, m, lib, x0s, Params.default(nm), sched, v0, a.seconds, step)
             s.update(command=[vx, vy], window=n, window_vx=list(lib.vx_axis), window_vy=list(lib.vy_axis),
                      engine="mujoco", library=a.library)
             results[rid] = s

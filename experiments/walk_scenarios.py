@@ -35,18 +35,39 @@ SCENARIOS = {
 }
 
 
+def run_from_gait(ctl, m, lib, x0s, p, sched, v0, seconds, step):
+    """One MuJoCo C run: the plant starts at the initial state of the grid gait nearest v0, the controller
+    with command v0 and v_bar = v0 (clipped to the grid), then follows `sched`. Returns (Record, summary)."""
+    import jax.numpy as jnp
+    import mujoco
+
+    from hzd_jax.control.controller import Obs
+    from hzd_jax.control.gaits import clip_to_grid, nearest_x0
+    from hzd_jax.control.metrics import summarize
+    from hzd_jax.control.rollout import rollout_mujoco
+
+    fdt = p.kp.dtype
+    d = mujoco.MjData(m)
+    x0 = nearest_x0(lib, x0s, *v0)
+    d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
+    mujoco.mj_forward(m, d)
+    p = p.replace(command=jnp.asarray(v0, fdt))
+    obs0 = Obs(jnp.asarray(d.qpos, fdt), jnp.asarray(d.qvel, fdt), jnp.zeros((), fdt))
+    cs = ctl.init(p, obs0, v_last=clip_to_grid(lib, v0))
+    rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(seconds / ctl.control_dt)), step_fn=step)
+    return rec, summarize(rec, ctl.control_dt, seconds)
+
+
 def main(argv=None):
     import jax
     import jax.numpy as jnp
-    import mujoco
     import numpy as np
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
-    from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
-    from hzd_jax.control.metrics import summarize
+    from hzd_jax.control.controller import Params, WalkingController
+    from hzd_jax.control.gaits import load_gaits
     from hzd_jax.control.nominal import NominalModel
-    from hzd_jax.control.rollout import Schedule, rollout_mujoco
+    from hzd_jax.control.rollout import Schedule
     from hzd_jax.model import assets
 
     ap = argparse.ArgumentParser()
@@ -99,15 +120,7 @@ def main(argv=None):
             rid = f"{name}/{vname}"
             if rid in results:
                 continue
-            d = mujoco.MjData(m)
-            x0 = nearest_x0(lib, x0s, *v0)
-            d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
-            mujoco.mj_forward(m, d)
-            p = p.replace(command=jnp.asarray(v0, fdt))
-            obs0 = Obs(jnp.asarray(d.qpos, fdt), jnp.asarray(d.qvel, fdt), jnp.zeros((), fdt))
-            cs = ctl.init(p, obs0, v_last=clip_to_grid(lib, v0))
-            rec = rollout_mujoco(ctl, m, d, p, cs, lib, sched, int(round(a.seconds / ctl.control_dt)), step_fn=step)
-            s = summarize(rec, ctl.control_dt, a.seconds)
+            rec, s = run_from_gait(ctl, m, lib, x0s, p, sched, v0, a.seconds, step)
             s.update(gait=src, variant=vname, scenario=name, schedule=[list(x) for x in segs], engine="mujoco",
                      plant_damping=plant_damping, controller_dtype=jnp.dtype(fdt).name)
             results[rid] = s

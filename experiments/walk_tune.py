@@ -70,7 +70,7 @@ def main(argv=None):
     from mujoco import mjx
 
     from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.metrics import SETTLE_TIME, step_mode, summarize
+    from hzd_jax.control.metrics import SETTLE_TIME, summarize
     from hzd_jax.control.gaits import clip_to_grid, load_gaits, nearest_x0
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.control.rollout import Schedule, make_mjx_rollout
@@ -177,10 +177,9 @@ def main(argv=None):
             rb = jax.tree_util.tree_map(lambda x: np.asarray(x)[b], rec)
             sm = summarize(rb, ctl.control_dt, seconds)
             row.update(survived_s=sm["seconds_walked"], velocity_error=sm["velocity_error"],
-                       summary={k2: v2 for k2, v2 in sm.items() if k2 != "step_velocities"})
-            if cmd != "joystick":  # the step-to-step modes of a constant-command run (metrics.step_mode)
-                sv = np.asarray([s["v"] for s in sm["step_velocities"]]).reshape(-1, 2)
-                row["step_mode"] = {ax: step_mode(sv[:, i]) for i, ax in enumerate("xy")}
+                       summary={k2: v2 for k2, v2 in sm.items() if k2 not in ("step_velocities", "step_mode")})
+            if cmd != "joystick":  # the step-to-step modes of a constant-command run (summarize's step_mode)
+                row["step_mode"] = sm["step_mode"]
         results.append(row)
     summary = []
     for ci, combo in enumerate(combos):
