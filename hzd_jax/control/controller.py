@@ -363,10 +363,10 @@ class WalkingController:
 
         # ---- 6. PD on the stance manifold
         e = params.kp * y + params.kd * dy
-        foot = jnp.where(stance_right, self.foot_right, self.foot_left)
         u = u_ff + self.pd_torque(kin, stance_right, params.stance_foot_pd, e) / jnp.asarray(nm.gear, dtype)
 
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
+        foot = jnp.where(stance_right, self.foot_right, self.foot_left)
         lim = params.torque_limit
         cap = params.foot_moment_cap * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / jnp.asarray(nm.gear, dtype)[foot]
         lim_foot = jnp.where(params.foot_moment_cap > 0.0, jnp.minimum(lim[foot], cap), lim[foot])
