@@ -25,6 +25,13 @@ import time
 from experiments._plant import PLANT_DAMPING_HELP, apply_joint_damping
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+# PITFALLS.md's settings against stalls of batched MJX on a 2-core CPU (hzd walk and the tests use them too):
+# without them this program hung twice at batch 64 on this VM (all threads idle in futex waits, no CPU time
+# for minutes); harmless on a GPU
+os.environ.setdefault(
+    "XLA_FLAGS",
+    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
+)
 
 COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -0.3), (0.5, 0.3)]
 #: The issue's joystick schedule (segment start [s], vx, vy), run with --joystick as an extra "command".
@@ -77,6 +84,7 @@ def main(argv=None):
     from hzd_jax.model import assets
 
     jax.config.update("jax_default_matmul_precision", "highest")
+    jax.config.update("jax_cpu_enable_async_dispatch", False)  # PITFALLS.md, with XLA_FLAGS above
     grid, seconds = (json.loads(a.grid) if a.grid else GRID), a.seconds
     commands = [tuple(c) for c in json.loads(a.commands)] if a.commands else list(COMMANDS)
     if a.tiny:
@@ -157,8 +165,10 @@ def main(argv=None):
     t0 = time.perf_counter()
     comp = jax.jit(run).lower(mx, dxb, params, cs, lib, sched).compile()
     t1 = time.perf_counter()
+    print(f"batch {batch}: compiled in {t1 - t0:.1f} s", flush=True)
     _, rec = jax.block_until_ready(comp(mx, dxb, params, cs, lib, sched))
     t2 = time.perf_counter()
+    print(f"batch {batch}: ran in {t2 - t1:.1f} s; judging each robot", flush=True)
     t = np.asarray(rec.t)[0] + ctl.control_dt * every  # time at the end of each recorded chunk
     alive = np.asarray(rec.alive)  # (batch, n_rec)
     v_last = np.asarray(rec.info.v_last)  # (batch, n_rec, 2)

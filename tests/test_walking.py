@@ -1,0 +1,80 @@
+"""The robot walks: the controller on the shipped gait library, judged in MuJoCo C physics (an engine
+independent of the controller's JAX model) by hzd walk's metric (control.metrics.summarize): survival,
+step-averaged velocity within 0.1 m/s of the command after 3 s, output tracking, torques within the
+motor limits.
+
+Default tier: forward 0.5 m/s for 6 s with the paper's gains (about half a minute). Slow tier: the
+issue's eight scenarios for 20 s (about ten minutes). There the swing foot pitch's K_p is 50 instead of
+the paper's 25: with 25, forward 1.0 m/s walks at the margin and falls in some runs (MuJoCo C falls at
+19.1 s; in MJX 4 of 8 robots walk 20 s, 2 within 0.1 m/s; hzd_jax/control/README.md, eighth and ninth
+passes). With 50 all eight pass in MuJoCo C (experiments/results/walk_scenarios_library_v9_kp8_50.json).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hzd_jax.gaitlib.library import default_library_path
+from hzd_jax.model import assets, spec
+
+LIB = default_library_path()
+KP8_50 = (900.0, 500.0, 300.0, 250.0, 200.0, 200.0, 200.0, 200.0, 50.0)
+JOYSTICK = {"segments": [{"t": 0.0, "vx": 0.0, "vy": 0.0}, {"t": 5.0, "vx": 0.5, "vy": 0.0},
+                         {"t": 10.0, "vx": 0.5, "vy": 0.3}, {"t": 15.0, "vx": -0.3, "vy": 0.0}]}
+
+pytestmark = pytest.mark.skipif(not LIB.exists(), reason=f"no gait library at {LIB}")
+
+
+def _walk(vx, vy, seconds, tmp_path=None, schedule=None, kp=None):
+    from hzd_jax.commands.walk import walk
+
+    path = None
+    if schedule is not None:
+        path = tmp_path / "schedule.json"
+        path.write_text(json.dumps(schedule))
+    s, rec, _ = walk(vx, vy, seconds, library=str(LIB), schedule=None if path is None else str(path),
+                     engine="mujoco", kp=kp)
+    return s, rec
+
+
+def _check_walked(s, rec, seconds):
+    assert s["survived"] and s["seconds_walked"] == pytest.approx(seconds), s["seconds_walked"]
+    assert not s["nan"] and s["pelvis_height_min"] > 0.8
+    assert s["n_steps"] >= int(seconds / 0.4) - 3  # it stepped, about every 0.4 s
+    assert s["n_steps_judged"] >= 5  # steps ending > 3 s after the start and after each command change
+    assert s["velocity_error"] < 0.1, s["velocity_error"]
+    # the applied torques stay within the motor limits (saturation), the commanded ones are reported
+    lim = assets.load_model("flat").actuator_ctrlrange[:, 1]
+    assert (np.abs(np.asarray(rec.ctrl)).max(axis=0) <= lim + 1e-6).all()
+    assert set(s["output_rms"]) == set(spec.OUTPUT_NAMES)
+
+
+def test_walks_forward_with_the_papers_gains():
+    s, rec = _walk(0.5, 0.0, 6.0)
+    _check_walked(s, rec, 6.0)
+    # the outputs track: leg length to a few mm, leg and pelvis angles to a few hundredths of a radian
+    rms = s["output_rms"]
+    assert rms["stance_leg_length"] < 0.01 and rms["swing_leg_length"] < 0.02
+    assert max(rms[k] for k in ("pelvis_roll", "pelvis_pitch", "swing_leg_pitch", "swing_hip_roll")) < 0.05
+    # and the robot moved forward at about the command: 0.5 m/s for 6 s
+    x = np.asarray(rec.qpos)[:, 0]
+    assert 2.4 < x[-1] - x[0] < 3.6
+
+
+SCENARIOS = {"in_place": (0.0, 0.0), "forward_0.5": (0.5, 0.0), "forward_1.0": (1.0, 0.0),
+             "backward_-0.5": (-0.5, 0.0), "lateral_+0.3": (0.0, 0.3), "lateral_-0.3": (0.0, -0.3),
+             "diagonal": (0.5, 0.3), "joystick": None}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_issue_scenarios_walk_20s(name, tmp_path):
+    cmd = SCENARIOS[name]
+    if cmd is None:
+        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=JOYSTICK, kp=KP8_50)
+    else:
+        s, rec = _walk(*cmd, 20.0, kp=KP8_50)
+    _check_walked(s, rec, 20.0)
