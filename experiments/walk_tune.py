@@ -52,6 +52,19 @@ GRID = {
 RECORD_DT = 0.05  # [s]
 
 
+def perturbation(cmd, k: int, std: float):
+    """Robot k's initial (vx, vy, yaw rate) perturbation for command `cmd`: N(0, std^2), drawn from a seed
+    of (command, k) alone, so robot k starts the same in every grid combination and every run with that
+    command (paired comparisons). Until 2026-12-13 one generator was drawn in row order, so each
+    combination of a grid got other perturbed starts."""
+    import zlib
+
+    import numpy as np
+
+    key = cmd if cmd == "joystick" else f"{float(cmd[0]):+.3f},{float(cmd[1]):+.3f}"
+    return np.random.default_rng([zlib.crc32(key.encode()), k]).normal(0.0, std, 3)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--library", default="gaits/cassie_library.npz")
@@ -140,13 +153,12 @@ def main(argv=None):
     params = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *plist)
     d = mujoco.MjData(m)
     qpos, qvel = [], []
-    rng = np.random.default_rng(0)
     for _, cmd, k in rows:
         x0 = nearest_x0(lib, x0s, *first(cmd))
         qpos.append(x0[:m.nq])
         v = np.array(x0[m.nq:], float)
         if k > 0:  # pelvis linear velocity x, y and yaw rate (qvel 0, 1, 5)
-            v[[0, 1, 5]] += rng.normal(0.0, a.perturb, 3)
+            v[[0, 1, 5]] += perturbation(cmd, k, a.perturb)
         qvel.append(v)
     mx = mjx.put_model(m)
     mujoco.mj_forward(m, d)

@@ -78,3 +78,17 @@ def test_issue_scenarios_walk_20s(name, tmp_path):
     else:
         s, rec = _walk(*cmd, 20.0, kp=KP8_50)
     _check_walked(s, rec, 20.0)
+
+
+def test_walk_tune_perturbed_starts_are_paired():
+    """experiments.walk_tune: robot k of a command starts the same in every grid combination (the
+    perturbation depends on the command and k only), and robots differ from each other."""
+    from experiments.walk_tune import perturbation
+
+    a = perturbation((1.0, 0.0), 3, 0.05)
+    np.testing.assert_array_equal(a, perturbation((1.0, 0.0), 3, 0.05))
+    assert not np.allclose(a, perturbation((1.0, 0.0), 4, 0.05))
+    assert not np.allclose(a, perturbation((0.5, 0.3), 3, 0.05))
+    assert not np.allclose(perturbation("joystick", 1, 0.05), perturbation((0.0, 0.0), 1, 0.05))
+    big = np.array([perturbation((0.0, 0.3), k, 0.05) for k in range(1, 2001)])
+    assert abs(big.std() - 0.05) < 0.003 and abs(big.mean()) < 0.003
