@@ -189,7 +189,9 @@ def main(argv=None):
     for b, (ci, cmd, k) in enumerate(rows):
         dead = np.nonzero(~alive[b])[0]
         survived = seconds if len(dead) == 0 else float(t[dead[0]])
-        t_change = np.asarray(segments(cmd)[0], float)
+        # command changes: the joystick schedule's segment starts; a constant command (padded to the same 4
+        # segments) has none after t = 0
+        t_change = np.asarray(segments(cmd)[0] if cmd == "joystick" else [0.0], float)
         since = t - t_change[np.maximum(np.searchsorted(t_change, t, side="right") - 1, 0)]
         late = (since >= SETTLE_TIME + ctl.step_time) & (t >= SETTLE_TIME + ctl.step_time) & alive[b]
         err = float(np.linalg.norm(v_last[b, late] - cmd_t[b, late], axis=-1).max()) if late.any() else float("nan")
