@@ -22,10 +22,9 @@ import os
 import tempfile
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-os.environ.setdefault(
-    "XLA_FLAGS",
-    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-)
+from hzd_jax.xla_flags import use_cpu_flags
+
+use_cpu_flags()
 
 
 def _kernel_table(trace_dir, top=40):

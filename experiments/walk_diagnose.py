@@ -10,12 +10,10 @@ each impact, and the output errors just before the fall.
 from __future__ import annotations
 
 import argparse
-import os
 
-os.environ.setdefault(
-    "XLA_FLAGS",
-    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-)
+from hzd_jax.xla_flags import use_cpu_flags
+
+use_cpu_flags()
 
 
 def main(argv=None):

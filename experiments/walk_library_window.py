@@ -15,16 +15,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
 # the XLA CPU settings of hzd walk and experiments.walk_scenarios: the same float32 rounding, so the same
 # trajectories (with XLA's defaults the forward 1.0 m/s run ends at 0.192 instead of 0.051: this walking is
 # that sensitive; see hzd_jax/control/README.md, seventh pass)
-os.environ.setdefault(
-    "XLA_FLAGS",
-    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-)
+from hzd_jax.xla_flags import use_cpu_flags
+
+use_cpu_flags()
 
 WINDOWS = {"full": None, "1x1": ((0,), (0,)), "1x3y": ((0,), (-1, 0, 1)), "3x1x": ((-1, 0, 1), (0,)),
            "3x3": ((-1, 0, 1), (-1, 0, 1))}

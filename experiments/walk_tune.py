@@ -28,10 +28,9 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 # PITFALLS.md's settings against stalls of batched MJX on a 2-core CPU (hzd walk and the tests use them too):
 # without them this program hung twice at batch 64 on this VM (all threads idle in futex waits, no CPU time
 # for minutes); harmless on a GPU
-os.environ.setdefault(
-    "XLA_FLAGS",
-    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-)
+from hzd_jax.xla_flags import use_cpu_flags
+
+use_cpu_flags()
 
 COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -0.3), (0.5, 0.3)]
 #: The issue's joystick schedule (segment start [s], vx, vy), run with --joystick as an extra "command".

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 # PITFALLS.md: these XLA CPU settings cleared stalls of batched MJX on 2-core machines.
-os.environ.setdefault(
-    "XLA_FLAGS",
-    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-)
+from hzd_jax.xla_flags import use_cpu_flags
+
+use_cpu_flags()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

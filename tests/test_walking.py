@@ -6,8 +6,7 @@ motor limits.
 Default tier: forward 0.5 m/s for 6 s with the paper's gains (about half a minute). Slow tier: the
 issue's eight scenarios for 20 s (about ten minutes). There the swing foot pitch's K_p is 50 instead of
 the paper's 25: with 25, forward 1.0 m/s walks at the margin and falls in some runs (MuJoCo C falls at
-19.1 s; in MJX 4 of 8 robots walk 20 s, 2 within 0.1 m/s; hzd_jax/control/README.md, eighth and ninth
-passes). With 50 all eight pass in MuJoCo C (experiments/results/walk_scenarios_library_v9_kp8_50.json).
+19.1 s; in MJX 5 of 8 robots walk 20 s, 2 within 0.1 m/s; hzd_jax/control/README.md, ninth pass). With 50 all eight pass in MuJoCo C (experiments/results/walk_scenarios_library_v9_kp8_50.json).
 """
 
 from __future__ import annotations
@@ -17,13 +16,13 @@ import json
 import numpy as np
 import pytest
 
+from experiments.walk_scenarios import SCENARIOS  # the issue's scenarios: [(t, vx, vy), ...] each
+from hzd_jax.control.controller import PAPER_KP
 from hzd_jax.gaitlib.library import default_library_path
 from hzd_jax.model import assets, spec
 
 LIB = default_library_path()
-KP8_50 = (900.0, 500.0, 300.0, 250.0, 200.0, 200.0, 200.0, 200.0, 50.0)
-JOYSTICK = {"segments": [{"t": 0.0, "vx": 0.0, "vy": 0.0}, {"t": 5.0, "vx": 0.5, "vy": 0.0},
-                         {"t": 10.0, "vx": 0.5, "vy": 0.3}, {"t": 15.0, "vx": -0.3, "vy": 0.0}]}
+KP8_50 = PAPER_KP[:8] + (50.0,)  # the paper's gains, swing foot pitch K_p 50
 
 pytestmark = pytest.mark.skipif(not LIB.exists(), reason=f"no gait library at {LIB}")
 
@@ -64,19 +63,15 @@ def test_walks_forward_with_the_papers_gains():
     assert 2.4 < x[-1] - x[0] < 3.6
 
 
-SCENARIOS = {"in_place": (0.0, 0.0), "forward_0.5": (0.5, 0.0), "forward_1.0": (1.0, 0.0),
-             "backward_-0.5": (-0.5, 0.0), "lateral_+0.3": (0.0, 0.3), "lateral_-0.3": (0.0, -0.3),
-             "diagonal": (0.5, 0.3), "joystick": None}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_issue_scenarios_walk_20s(name, tmp_path):
-    cmd = SCENARIOS[name]
-    if cmd is None:
-        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=JOYSTICK, kp=KP8_50)
+    segs = SCENARIOS[name]
+    if len(segs) > 1:  # the joystick: a schedule file for hzd walk
+        sched = {"segments": [{"t": t, "vx": vx, "vy": vy} for t, vx, vy in segs]}
+        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=sched, kp=KP8_50)
     else:
-        s, rec = _walk(*cmd, 20.0, kp=KP8_50)
+        s, rec = _walk(*segs[0][1:], 20.0, kp=KP8_50)
     _check_walked(s, rec, 20.0)
 
 

@@ -10,14 +10,12 @@ hzd_jax.lab.render.render_rollout.
 
 from __future__ import annotations
 
-import os
 
 # before jax is imported: the XLA CPU settings of PITFALLS.md. (MUJOCO_GL is not set here: where the
 # EGL library is missing, mujoco then fails to import; hzd_jax.lab.render picks a backend itself.)
-os.environ.setdefault(
-    "XLA_FLAGS",
-    "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-)
+from ..xla_flags import use_cpu_flags
+
+use_cpu_flags()
 
 
 def _cmd_sweep(args) -> int:

@@ -13,7 +13,6 @@ change of a --schedule; velocity_error_unsettled: over all steps ending after 3 
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -48,10 +47,9 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     """Run one robot; returns (summary dict, Record of NumPy arrays, controller).
 
     kp, kd: (9,) output PD gains of eq. 21 (spec.OUTPUT_NAMES order); None = the paper's."""
-    os.environ.setdefault(
-        "XLA_FLAGS",
-        "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-    )
+    from ..xla_flags import use_cpu_flags
+
+    use_cpu_flags()
     import jax
     import jax.numpy as jnp
     import mujoco

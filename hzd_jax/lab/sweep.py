@@ -153,10 +153,9 @@ def setup_jax() -> str:
     (experiments/results/gpu_walk_check_h200.json, smoke_walk, 36 robots): with TF32, 17 of 36
     fail times differed from the CPU run by more than 1 ms (up to 24 ms) and 3 step counts
     differed; at 'highest', 4 (up to 12 ms) and none, at the same throughput."""
-    os.environ.setdefault(
-        "XLA_FLAGS",
-        "--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_cpu_multi_thread_eigen=false --xla_cpu_use_xnnpack=false",
-    )
+    from ..xla_flags import use_cpu_flags
+
+    use_cpu_flags()
     import jax
 
     jax.config.update("jax_cpu_enable_async_dispatch", False)
