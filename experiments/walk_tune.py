@@ -36,7 +36,8 @@ COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -
 #: The issue's joystick schedule (segment start [s], vx, vy), run with --joystick as an extra "command".
 JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)]
 #: Scalar Params fields a grid may set directly (besides the per-axis keys fp_kp_x, ... below).
-SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max", "stance_foot_pd", "acc_decay")
+SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max", "stance_foot_pd", "pd_coupling",
+               "acc_decay")
 #: Per-axis Params fields a grid may set as NAME_x / NAME_y (or NAME for both axes); kp_I / kd_I set the
 #: PD gains of output I (spec.OUTPUT_NAMES order) alone.
 AXIS_KEYS = ("fp_kp", "fp_kd", "acc_kv", "acc_ki", "command_rate", "command_ff")

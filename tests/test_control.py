@@ -175,12 +175,15 @@ def test_command_rate_limit(mj_model, nominal, setup):
     np.testing.assert_allclose(np.asarray(cs.command), [1.2, -0.103], atol=1e-7)
 
 
-def test_pd_on_nine_motors_with_passive_stance_foot(mj_model, nominal, setup):
+@pytest.mark.parametrize("coupling", [1.0, 0.0])
+def test_pd_on_nine_motors_with_passive_stance_foot(mj_model, nominal, setup, coupling):
     """Eq. 21 with the stance foot passive: the PD torque (u - u_ff) x gear is zero at the stance foot and
-    solves (dy/dq_m) tau = -(Kp y + Kd dy) on the other nine motors (dy/dq_m on the stance manifold)."""
+    solves (dy/dq_m) tau = -(Kp y + Kd dy) on the other nine motors; dy/dq_m the stance-manifold Jacobian
+    (pd_coupling 1) or its decoupled form (0: pelvis roll / pitch rows on the stance hip roll / pitch, swing
+    foot row on the swing foot, the other rows unchanged)."""
     ctl, lib, step = setup
     q, v = random_states(mj_model, 1, seed=10, spread=0.1)[0]
-    params = Params.default(nominal)
+    params = Params.default(nominal).replace(pd_coupling=jnp.asarray(coupling, jnp.float32))
     for sr in (False, True):
         cs = ctl.init(params, _obs(q, v, 0.0), stance_right=sr)
         _, _, info = step(params, cs, _obs(q, v, 0.05), lib)
@@ -190,7 +193,12 @@ def test_pd_on_nine_motors_with_passive_stance_foot(mj_model, nominal, setup):
         assert tau[foot] == 0.0
         with jax.enable_x64(True):
             kin = jax.jit(nominal.kinematics)(jnp.asarray(q), sr)
-            Jm = np.asarray(ctl.manifold_output_jacobian(kin))
+            Jm = np.array(ctl.manifold_output_jacobian(kin))
+        if coupling == 0.0:  # the decoupled rows, written out from the actuator names
+            st, sw = ("right", "left") if sr else ("left", "right")
+            for row, name in ((0, f"{st}_hip_roll"), (1, f"{st}_hip_pitch"), (8, f"{sw}_foot")):
+                c = spec.ACTUATOR_NAMES.index(name)
+                Jm[row, np.arange(10) != c] = 0.0
         e = np.asarray(params.kp) * np.asarray(info.y) + np.asarray(params.kd) * np.asarray(info.dy)
         np.testing.assert_allclose(Jm[:, keep] @ tau[keep], -e, rtol=0, atol=2e-3 * (1 + np.abs(e).max()))
 

@@ -28,6 +28,9 @@ def test_walk_bad_inputs_are_one_clear_line(capsys, tmp_path):
         assert cli.main(["walk", "--seconds", "1", flag, text]) == 2
         err = capsys.readouterr().err
         assert flag in err and text in err and "swing_foot_pitch" in err and "Traceback" not in err
+    assert cli.main(["walk", "--seconds", "1", "--pd-coupling", "1.5"]) == 2
+    err = capsys.readouterr().err
+    assert "--pd-coupling" in err and "1.5" in err and "Traceback" not in err
     from hzd_jax.control.rollout import load_schedule
 
     bad.write_text(json.dumps({"segments": [{"t": 0, "vx": 0.1, "vy": 0}, {"t": 0, "vx": 0.2, "vy": 0}]}))
@@ -45,7 +48,7 @@ def test_walk_bad_inputs_are_one_clear_line(capsys, tmp_path):
 def test_walk_json_keys(tmp_path):
     kp = "900,500,300,250,200,200,200,200,50"
     r = subprocess.run([sys.executable, "-m", "hzd_jax.cli", "walk", "--gait", str(GAITS[0]), "--seconds", "0.3",
-                        "--engine", "mujoco", "--kp", kp, "--plots", str(tmp_path), "--json"],
+                        "--engine", "mujoco", "--kp", kp, "--pd-coupling", "1", "--plots", str(tmp_path), "--json"],
                        capture_output=True, text=True, timeout=900)
     assert r.returncode in (0, 1), r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
@@ -55,3 +58,4 @@ def test_walk_json_keys(tmp_path):
     assert len(s["peak_torque"]) == 10 and all(v >= 0 for v in s["peak_torque"].values())
     assert all(Path(p).exists() for p in s["plots"])
     assert s["kp"] == [float(v) for v in kp.split(",")] and s["kd"][8] == 2.0  # --kp used, K_d the paper's
+    assert s["pd_coupling"] == 1.0

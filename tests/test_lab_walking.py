@@ -60,9 +60,9 @@ def test_defaults_are_the_controllers(mj_model):
         np.testing.assert_array_equal(np.asarray(getattr(ours, f.name)), np.asarray(getattr(nominal, f.name)), err_msg=f.name)
     kp = tuple(float(i) for i in range(1, 10))
     c = config.WalkingControllerConfig(kp=kp, acc_ki=(0.5, 0.25), stance_foot_pd=True, foot_moment_cap=0.8,
-                                       command_ff=(1.0, 0.0))
+                                       command_ff=(1.0, 0.0), pd_coupling=1.0)
     p = walking_params(c, nominal)
-    assert float(p.foot_moment_cap) == pytest.approx(0.8)
+    assert float(p.foot_moment_cap) == pytest.approx(0.8) and float(p.pd_coupling) == 1.0
     assert np.asarray(p.command_ff).tolist() == [1.0, 0.0]
     np.testing.assert_array_equal(np.asarray(p.kp), kp)
     np.testing.assert_array_equal(np.asarray(p.kd), np.asarray(nominal.kd))
@@ -79,6 +79,7 @@ def test_defaults_are_the_controllers(mj_model):
     ("controller: {kind: walking, library: ''}\n", "'controller.library'", "at least 1 character"),
     ("controller: {kind: walking, stance_foot_pd: maybe}\n", "'controller.stance_foot_pd'", "valid boolean"),
     ("controller: {kind: walking, foot_moment_cap: 1.5}\n", "'controller.foot_moment_cap'", "less than or equal to 1"),
+    ("controller: {kind: walking, pd_coupling: -0.5}\n", "'controller.pd_coupling'", "greater than or equal to 0"),
     ("controller: {kind: stand, kp: [1, 1, 1, 1, -1]}\n", "'controller.kp[4]'", "greater than or equal to 0"),
     ("controller: {kind: running}\n", "'controller'", "'stand', 'walking'"),
 ])

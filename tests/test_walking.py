@@ -3,10 +3,11 @@ independent of the controller's JAX model) by hzd walk's metric (control.metrics
 step-averaged velocity within 0.1 m/s of the command after 3 s, output tracking, torques within the
 motor limits.
 
-Default tier: forward 0.5 m/s for 6 s with the paper's gains (about half a minute). Slow tier: the
-issue's eight scenarios for 20 s (about ten minutes). There the swing foot pitch's K_p is 50 instead of
-the paper's 25: with 25, forward 1.0 m/s walks at the margin and falls in some runs (MuJoCo C falls at
-19.1 s; in MJX 5 of 8 robots walk 20 s, 2 within 0.1 m/s; hzd_jax/control/README.md, ninth pass). With 50 all eight pass in MuJoCo C (experiments/results/walk_scenarios_library_v9_kp8_50.json).
+Default tier: forward 0.5 m/s for 6 s (about half a minute). Slow tier: the issue's eight scenarios for
+20 s (about five minutes). Both with the controller's defaults: the paper's gains, eq. 21 in the
+decoupled form of the authors' released code (Params.pd_coupling 0). With the full stance-manifold
+Jacobian (pd_coupling 1) forward 1.0 m/s fell at 19.1 s in MuJoCo C (hzd_jax/control/README.md, ninth
+and tenth passes); with 0 all eight pass (experiments/results/walk_scenarios_library_v10.json).
 """
 
 from __future__ import annotations
@@ -17,12 +18,10 @@ import numpy as np
 import pytest
 
 from experiments.walk_scenarios import SCENARIOS  # the issue's scenarios: [(t, vx, vy), ...] each
-from hzd_jax.control.controller import PAPER_KP
 from hzd_jax.gaitlib.library import default_library_path
 from hzd_jax.model import assets, spec
 
 LIB = default_library_path()
-KP8_50 = PAPER_KP[:8] + (50.0,)  # the paper's gains, swing foot pitch K_p 50
 
 pytestmark = pytest.mark.skipif(not LIB.exists(), reason=f"no gait library at {LIB}")
 
@@ -54,10 +53,13 @@ def _check_walked(s, rec, seconds):
 def test_walks_forward_with_the_papers_gains():
     s, rec = _walk(0.5, 0.0, 6.0)
     _check_walked(s, rec, 6.0)
-    # the outputs track: leg length to a few mm, leg and pelvis angles to a few hundredths of a radian
+    # the outputs track: leg lengths to a few mm, pelvis, leg and foot angles to about a hundredth of a
+    # radian (measured over 20 s: at most 0.007 rad, 0.001 m; the swing foot pitch 0.08-0.20 rad per step
+    # with pd_coupling 1 at 1.0 m/s)
     rms = s["output_rms"]
-    assert rms["stance_leg_length"] < 0.01 and rms["swing_leg_length"] < 0.02
-    assert max(rms[k] for k in ("pelvis_roll", "pelvis_pitch", "swing_leg_pitch", "swing_hip_roll")) < 0.05
+    assert rms["stance_leg_length"] < 0.005 and rms["swing_leg_length"] < 0.005
+    assert max(rms[k] for k in ("pelvis_roll", "pelvis_pitch", "swing_leg_pitch", "swing_hip_roll",
+                                "swing_foot_pitch")) < 0.02
     # and the robot moved forward at about the command: 0.5 m/s for 6 s
     x = np.asarray(rec.qpos)[:, 0]
     assert 2.4 < x[-1] - x[0] < 3.6
@@ -69,9 +71,9 @@ def test_issue_scenarios_walk_20s(name, tmp_path):
     segs = SCENARIOS[name]
     if len(segs) > 1:  # the joystick: a schedule file for hzd walk
         sched = {"segments": [{"t": t, "vx": vx, "vy": vy} for t, vx, vy in segs]}
-        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=sched, kp=KP8_50)
+        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=sched)
     else:
-        s, rec = _walk(*segs[0][1:], 20.0, kp=KP8_50)
+        s, rec = _walk(*segs[0][1:], 20.0)
     _check_walked(s, rec, 20.0)
 
 

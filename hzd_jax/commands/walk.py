@@ -2,7 +2,7 @@
 
     hzd walk --vx VX --vy VY --seconds S [--library PATH | --gait PATH] [--schedule FILE]
              [--engine mjx|mujoco] [--start gait|stand] [--kp K1,..,K9] [--kd D1,..,D9]
-             [--plots DIR] [--out FILE] [--json]
+             [--pd-coupling C] [--plots DIR] [--out FILE] [--json]
 
 --library/--gait accept a library file or a single gait file (a 1 x 1 library).
 JSON keys: survived, seconds_walked, velocity_error (max of |step-averaged pelvis velocity -
@@ -43,10 +43,13 @@ def parse_gains(text: str | None, name: str):
 
 
 def walk(vx: float, vy: float, seconds: float, library: str | None = None, schedule: str | None = None,
-         engine: str = "mjx", start: str = "gait", terrain: str = "flat", kp=None, kd=None):
+         engine: str = "mjx", start: str = "gait", terrain: str = "flat", kp=None, kd=None,
+         pd_coupling: float | None = None):
     """Run one robot; returns (summary dict, Record of NumPy arrays, controller).
 
-    kp, kd: (9,) output PD gains of eq. 21 (spec.OUTPUT_NAMES order); None = the paper's."""
+    kp, kd: (9,) output PD gains of eq. 21 (spec.OUTPUT_NAMES order); None = the paper's.
+    pd_coupling: eq. 21's Jacobian (Params.pd_coupling: 0 decoupled, 1 the full stance-manifold one);
+    None = the default."""
     from ..xla_flags import use_cpu_flags
 
     use_cpu_flags()
@@ -72,6 +75,8 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
         raise ValueError(f"--start must be gait or stand, got {start!r}")
     if not seconds > 0:
         raise ValueError(f"--seconds must be positive, got {seconds}")
+    if pd_coupling is not None and not 0.0 <= pd_coupling <= 1.0:
+        raise ValueError(f"--pd-coupling must be in [0, 1], got {pd_coupling}")
     path = Path(library) if library else default_library_path()
     m = assets.load_model(terrain)
     lib, x0s = load_gaits(path, assets.file_hash())
@@ -83,6 +88,8 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     for name, g in (("kp", kp), ("kd", kd)):
         if g is not None:
             params = params.replace(**{name: jnp.asarray(check_gains(g, name), params.kp.dtype)})
+    if pd_coupling is not None:
+        params = params.replace(pd_coupling=jnp.asarray(pd_coupling, params.kp.dtype))
 
     d = mujoco.MjData(m)
     if start == "gait":
@@ -116,6 +123,7 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     s = summarize(rec, ctl.control_dt, seconds)
     s.update(engine=engine, start=start, library=str(path), terrain=terrain, command=v0.tolist(),
              kp=np.asarray(params.kp).tolist(), kd=np.asarray(params.kd).tolist(),
+             pd_coupling=float(params.pd_coupling),
              schedule=str(schedule) if schedule else None, compile_seconds=t1 - t0, wall_seconds=t2 - t1,
              gait_grid={"vx": list(lib.vx_axis), "vy": list(lib.vy_axis)})
     return s, rec, ctl
@@ -125,7 +133,7 @@ def _cmd_walk(args) -> int:
     from ..cli import emit
 
     s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start,
-                       kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"))
+                       kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"), pd_coupling=args.pd_coupling)
     if args.plots:
         from ..control.plots import walk_plots
 
@@ -158,6 +166,9 @@ def register(sub) -> None:
     a.add_argument("--kp", help="output PD gains K_p of eq. 21, 9 comma-separated numbers in spec.OUTPUT_NAMES "
                    "order (default: the paper's 900,500,300,250,200,200,200,200,25)")
     a.add_argument("--kd", help="output PD gains K_d, 9 comma-separated numbers (default: the paper's)")
+    a.add_argument("--pd-coupling", type=float, default=None,
+                   help="eq. 21's Jacobian: 0 the decoupled form of the authors' released code (default), "
+                        "1 the full stance-manifold Jacobian, between: the coupling entries scaled")
     a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
     a.add_argument("--out", help="write the recorded rollout (.npz)")
     a.add_argument("--full-json", action="store_true", help="include per-step velocities in the JSON")

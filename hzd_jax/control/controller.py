@@ -50,7 +50,11 @@ One control step:
     (5), achilles rods (2), springs of both legs at their current deflection (4).
  6. PD (eq. 21): u = u_ff - (dy/dq_m)^+ (K_p y + K_d dy), with dy/dq_m the output
     Jacobian w.r.t. the motor joints on the stance manifold (stance sole flat,
-    rods closed, springs held). By default the stance foot is passive for the PD
+    rods closed, springs held), by default in the decoupled form of the authors'
+    released code (Params.pd_coupling = 0): the pelvis roll and pitch rows keep
+    only their stance hip roll / hip pitch entries (about -1 and +1) and the swing
+    foot pitch row only its swing foot entry; the other six rows depend on their
+    own leg's motors only and are the same in both forms. By default the stance foot is passive for the PD
     (paper Sec. III-A: "we leave the stance foot passive"), so dy/dq_m is the square
     (9, 9) matrix of the other nine motors; with stance_foot_pd = 1 it is (9, 10)
     and (.)^+ the minimum-norm inverse. Both cases are one solve:
@@ -116,6 +120,13 @@ COMMAND_RATE = (0.25, 0.125)
 # (1, 0) cuts the worst x error 0.119 -> 0.039 but the y error grows 0.104 -> 0.169. With (1, 0) and the y rate
 # 0.125: MuJoCo C 0.065; MJX CPU: see the control README (sixth pass).
 COMMAND_FF = (1.0, 0.0)
+#: Eq. 21's dy/dq_m (Params.pd_coupling): 0.0 the decoupled form of the authors' released code, 1.0 the full
+# stance-manifold Jacobian. Tenth pass, the paper's gains, MJX on an H200, the issue's 8 scenarios x 12 robots
+# (experiments/results/walk_gpu_h200_s10_pd_coupling.json): 1.0: 90 of 96 walk 20 s and 79 within 0.1 m/s (1.0 m/s:
+# 7 / 2 of 12); 0.5: 96 / 94; 0.0: 96 / 96, worst error 0.052 m/s. With 1.0 the PD of the pelvis (500 N m/rad) and
+# of the swing leg pitch (200) reached the swing foot motor (K_p 25) through the foot-pitch row, and the foot
+# landed tilted (ninth pass).
+PD_COUPLING = 0.0
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
@@ -169,6 +180,12 @@ class Params:
     command_ff: (2,) feed-forward of the command filter's rate into the base x, y acceleration target
         (Sec. IV-B's regulator): a_xy += command_ff * dv^d/dt; 0: off; default COMMAND_FF (1, 0). Ours, not
         the paper's; a constant command is unaffected.
+    pd_coupling: () c in [0, 1], which dy/dq_m eq. 21 inverts. 1.0: the full output Jacobian on the stance
+        manifold (every output on every motor it moves with the base eliminated). 0.0: the decoupled form of
+        the authors' released code (cassie_controllers, J_yaRightStance): rows 2-7 as before (they depend on
+        their own leg's motors only), but the pelvis roll and pitch rows keep only their stance hip roll and
+        hip pitch entries and the swing foot pitch row only its swing foot entry, so the pelvis and leg PD
+        put no torque on the light swing foot. Values between scale the dropped entries.
     foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
         foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
         force (1.0: eq. 4 as printed); 0.0: off
@@ -189,6 +206,7 @@ class Params:
     impact_tau_min: jax.Array
     tau_max: jax.Array
     stance_foot_pd: jax.Array
+    pd_coupling: jax.Array
     foot_moment_cap: jax.Array
     command_rate: jax.Array
     command_ff: jax.Array
@@ -200,7 +218,7 @@ class Params:
                    fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
-                   stance_foot_pd=a(0.0), foot_moment_cap=a(FOOT_MOMENT_CAP),
+                   stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
                    command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF))
 
 
@@ -279,6 +297,18 @@ class WalkingController:
         self.keep_right = np.array([i for i in range(len(act)) if i != self.foot_right])
         #: qvel indices of the tarsus joints (left, right), eliminated through the rods' constraints
         self.tarsus = tuple(spec.qvel_index(s, "tarsus") for s in spec.SIDES)
+        #: (left stance, right stance) (9, 10) 1/0: the entries of dy/dq_m that pd_coupling = 0 keeps
+        self.decoupled_mask = np.stack([self._decoupled_mask(st) for st in spec.SIDES]).astype(np.float32)
+
+    @staticmethod
+    def _decoupled_mask(st):
+        sw = spec.other(st)
+        col = lambda side, j: spec.ACTUATOR_NAMES.index(f"{side}_{j}")  # noqa: E731
+        mask = np.ones((spec.N_OUTPUTS, len(spec.ACTUATOR_NAMES)))
+        for row, c in ((0, col(st, "hip_roll")), (1, col(st, "hip_pitch")), (8, col(sw, "foot"))):
+            mask[row] = 0.0
+            mask[row, c] = 1.0
+        return mask
 
     # ------------------------------------------------------------ state
     def init(self, params: Params, obs: Obs, stance_right=False, v_last=None) -> CtrlState:
@@ -369,7 +399,7 @@ class WalkingController:
 
         # ---- 6. PD on the stance manifold
         e = params.kp * y + params.kd * dy
-        u = u_ff + self.pd_torque(kin, stance_right, params.stance_foot_pd, e) / jnp.asarray(nm.gear, dtype)
+        u = u_ff + self.pd_torque(kin, stance_right, params.stance_foot_pd, e, params.pd_coupling) / jnp.asarray(nm.gear, dtype)
 
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
         foot = jnp.where(stance_right, self.foot_right, self.foot_left)
@@ -386,10 +416,15 @@ class WalkingController:
                     u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
         return ctrl, new, info
 
-    def pd_torque(self, kin, stance_right, stance_foot_pd, e):
+    def pd_torque(self, kin, stance_right, stance_foot_pd, e, pd_coupling=1.0):
         """Eq. 21's joint-side PD torque (10,) for the output PD terms e = K_p y + K_d dy (9,):
-        -W^1/2 pinv(dy/dq_m W^1/2) e, W = 1 except stance_foot_pd (clipped to [0, 1]) at the stance foot."""
+        -W^1/2 pinv(dy/dq_m W^1/2) e, W = 1 except stance_foot_pd (clipped to [0, 1]) at the stance foot;
+        dy/dq_m the stance-manifold Jacobian with the entries outside decoupled_mask scaled by pd_coupling."""
         Jm = self.manifold_output_jacobian(kin)
+        mask = jnp.asarray(self.decoupled_mask, e.dtype)
+        mask = jnp.where(stance_right, mask[1], mask[0])
+        c = jnp.clip(jnp.asarray(pd_coupling, e.dtype), 0.0, 1.0)
+        Jm = Jm * (mask + c * (1.0 - mask))
         foot = jnp.where(stance_right, self.foot_right, self.foot_left)
         sqrt_w = jnp.ones(Jm.shape[1], e.dtype).at[foot].set(jnp.sqrt(jnp.clip(stance_foot_pd, 0.0, 1.0)))
         return -sqrt_w * idyn.min_norm_solve(Jm * sqrt_w[None, :], e)

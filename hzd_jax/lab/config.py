@@ -161,6 +161,8 @@ class WalkingControllerConfig(_Strict):
     impact_height: swing-foot height above the stance foot that counts as touch-down [m];
     impact_tau_min: earliest phase of a touch-down [-]; tau_max: phase at which a step ends anyway [-].
     stance_foot_pd: the PD also drives the stance foot motor (default: passive stance foot).
+    pd_coupling: which dy/dq_m eq. 21 inverts: 0 the decoupled form of the authors' released code
+        (default), 1 the full stance-manifold Jacobian, between: the coupling entries scaled.
     foot_moment_cap: the stance foot torque is bounded by this fraction of the foot-moment limit of
         eq. 4, (l/2) lambda_z (1 = as printed, 0 = no bound).
     command_rate: (x, y) slew-rate limit of the commanded velocity the controller uses [m/s^2] (0 = off).
@@ -183,6 +185,7 @@ class WalkingControllerConfig(_Strict):
     impact_tau_min: float = Field(0.5, ge=0, le=1)
     tau_max: float = Field(1.0, gt=0, le=3)
     stance_foot_pd: bool = False
+    pd_coupling: float = Field(0.0, ge=0, le=1)  # = controller.PD_COUPLING
     foot_moment_cap: float = Field(0.7, ge=0, le=1)  # = controller.FOOT_MOMENT_CAP
     command_rate: _Pair = (0.25, 0.125)  # = controller.COMMAND_RATE
     command_ff: _Pair = (1.0, 0.0)  # = controller.COMMAND_FF

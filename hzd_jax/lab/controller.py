@@ -193,7 +193,7 @@ def walking_params(cfg, params):
         fp_kp=a(cfg.fp_kp), fp_kd=a(cfg.fp_kd), fp_limit=a(cfg.fp_limit),
         acc_kp=a(cfg.acc_kp), acc_kv=a(cfg.acc_kv), acc_ki=a(cfg.acc_ki), acc_decay=a(cfg.acc_decay),
         impact_height=a(cfg.impact_height), impact_tau_min=a(cfg.impact_tau_min), tau_max=a(cfg.tau_max),
-        stance_foot_pd=a(float(cfg.stance_foot_pd)), foot_moment_cap=a(float(cfg.foot_moment_cap)),
+        stance_foot_pd=a(float(cfg.stance_foot_pd)), pd_coupling=a(cfg.pd_coupling), foot_moment_cap=a(float(cfg.foot_moment_cap)),
         command_rate=a(cfg.command_rate), command_ff=a(cfg.command_ff))
 
 
