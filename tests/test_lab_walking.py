@@ -27,7 +27,7 @@ from .test_lab_config import _write, assert_config_error
 
 REPO = Path(__file__).resolve().parents[1]
 GAIT = "gaits/single/gait_vx+0.50_vy+0.00.npz"
-WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml")
+WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml")
 
 
 def _gait_model_mismatch() -> str | None:
@@ -99,8 +99,8 @@ def test_shipped_walk_configs():
         cfg = load_config(REPO / "configs" / name)
         assert cfg.controller.kind == "walking" and cfg.controller.library == "gaits/cassie_library.npz"
         for ax, (lo, hi) in (("command.vx", (-0.6, 1.2)), ("command.vy", (-0.4, 0.4))):  # the library's box
-            vals = cfg.grid.get(ax, ())
-            assert vals and lo <= min(vals) and max(vals) <= hi
+            vals = cfg.grid.get(ax) or [cfg.fixed.get(ax, 0.0)]  # swept, or fixed (default 0)
+            assert lo <= min(vals) and max(vals) <= hi
     smoke = load_config(REPO / "configs" / "smoke_walk.yaml")
     assert 32 <= smoke.n_rollouts() <= 64 and 4 <= smoke.duration <= 6
     assert sweep.plan(smoke, sweep.samples(smoke)).__len__() == 1  # one chunk, one compiled rollout

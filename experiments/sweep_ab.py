@@ -1,0 +1,97 @@
+"""Paired comparison of two lab sweeps that drew the same samples (same config but the controller, same
+seed): overall survival, discordant pairs, and survival along every swept axis for both.
+
+    python -m experiments.sweep_ab RUN_A RUN_B [--names A,B] [--bins 4] [--out FILE.json]
+
+RUN_A / RUN_B are `hzd sweep` run directories (their results.parquet). Rows are matched by `rollout`;
+every sample column (command.*, push.*, plant.*, gains.*, terrain.*, sensing.*) must agree, otherwise the
+two sweeps did not draw the same perturbations and the comparison would be unpaired (an error says which
+column differs). Axes with more than 8 distinct values are cut into --bins quantile bins.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+SAMPLE_PREFIXES = ("command.", "push.", "plant.", "gains.", "terrain.", "sensing.")
+
+
+def load(run_dir) -> dict[str, np.ndarray]:
+    import pyarrow.parquet as pq
+
+    path = Path(run_dir) / "results.parquet"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no results (run `hzd sweep` into {run_dir} first)")
+    t = pq.read_table(path).to_pydict()
+    order = np.argsort(np.asarray(t["rollout"]))
+    return {k: np.asarray(v)[order] for k, v in t.items()}
+
+
+def compare(a: dict, b: dict, bins: int = 4) -> dict:
+    """Paired summary of two result tables (dicts of equal-length arrays)."""
+    if not np.array_equal(a["rollout"], b["rollout"]):
+        raise ValueError(f"the sweeps have different rollouts ({len(a['rollout'])} and {len(b['rollout'])})")
+    axes = [k for k in a if k.startswith(SAMPLE_PREFIXES)]
+    for k in axes:
+        va, vb = a[k], b.get(k)
+        same = vb is not None and (np.array_equal(va, vb) if va.dtype.kind in "OUSb" else np.allclose(va, vb, equal_nan=True))
+        if not same:
+            raise ValueError(f"column {k!r} differs between the sweeps: the samples are not paired")
+    sa, sb = a["survived"].astype(bool), b["survived"].astype(bool)
+    out = {"rollouts": int(len(sa)),
+           "survival": [float(sa.mean()), float(sb.mean())],
+           "mean_t_survived": [float(np.mean(a["t_survived"])), float(np.mean(b["t_survived"]))],
+           "both_survive": int((sa & sb).sum()), "only_a": int((sa & ~sb).sum()), "only_b": int((~sa & sb).sum()),
+           "neither": int((~sa & ~sb).sum()), "axes": {}}
+    for k in axes:
+        v = a[k]
+        if v.dtype.kind in "OUS":
+            groups = [(str(u), v == u) for u in np.unique(v)]
+        else:
+            u = np.unique(v)
+            if len(u) <= 1:
+                continue
+            if len(u) <= 8:
+                groups = [(float(x), v == x) for x in u]
+            else:
+                edges = np.quantile(v, np.linspace(0, 1, bins + 1))
+                groups = [(f"[{lo:.4g}, {hi:.4g}{']' if i == bins - 1 else ')'}",
+                           (v >= lo) & ((v <= hi) if i == bins - 1 else (v < hi)))
+                          for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
+        out["axes"][k] = [{"value": g, "n": int(s.sum()), "survival": [float(sa[s].mean()), float(sb[s].mean())]}
+                          for g, s in groups]
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_a")
+    ap.add_argument("run_b")
+    ap.add_argument("--names", default="A,B", help="labels of the two runs, comma-separated")
+    ap.add_argument("--bins", type=int, default=4)
+    ap.add_argument("--out")
+    args = ap.parse_args(argv)
+    names = args.names.split(",")
+    if len(names) != 2:
+        raise SystemExit(f"--names: two labels separated by ',', got {args.names!r}")
+    res = {"runs": {names[0]: str(args.run_a), names[1]: str(args.run_b)}, **compare(load(args.run_a), load(args.run_b), args.bins)}
+    a, b = names
+    print(f"{res['rollouts']} paired rollouts: survival {a} {res['survival'][0]:.3f}, {b} {res['survival'][1]:.3f}; "
+          f"only {a} {res['only_a']}, only {b} {res['only_b']}, both {res['both_survive']}, neither {res['neither']}")
+    for k, rows in res["axes"].items():
+        cells = ", ".join(f"{r['value']}: {r['survival'][0]:.2f}/{r['survival'][1]:.2f}" for r in rows)
+        print(f"  {k} ({a}/{b}): {cells}")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(args.out).with_suffix(".json.part")
+        tmp.write_text(json.dumps(res, indent=1))
+        tmp.replace(args.out)
+    return res
+
+
+if __name__ == "__main__":
+    main()

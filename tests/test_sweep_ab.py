@@ -1,0 +1,37 @@
+"""experiments.sweep_ab: paired comparison of two sweeps (synthetic result tables, no simulation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from experiments.sweep_ab import compare
+
+
+def _table(survived, mass):
+    n = len(survived)
+    return {"rollout": np.arange(n), "survived": np.asarray(survived, bool),
+            "t_survived": np.where(np.asarray(survived, bool), 10.0, 2.0),
+            "command.vx": np.tile([0.0, 0.5], n // 2), "plant.mass_scale": np.asarray(mass, float)}
+
+
+def test_counts_and_axes():
+    mass = np.linspace(0.85, 1.15, 12)
+    a = _table([1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0], mass)
+    b = _table([1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 1, 0], mass)
+    r = compare(a, b, bins=3)
+    assert r["survival"] == pytest.approx([0.5, 0.25])
+    assert (r["both_survive"], r["only_a"], r["only_b"], r["neither"]) == (2, 4, 1, 5)
+    assert r["mean_t_survived"] == pytest.approx([6.0, 4.0])
+    vx = {row["value"]: row["survival"] for row in r["axes"]["command.vx"]}
+    assert vx[0.0] == pytest.approx([0.5, 0.5]) and vx[0.5] == pytest.approx([0.5, 0.0])
+    rows = r["axes"]["plant.mass_scale"]  # 12 distinct values: 3 quantile bins of 4
+    assert [row["n"] for row in rows] == [4, 4, 4]
+    assert rows[0]["survival"] == pytest.approx([1.0, 0.5]) and rows[2]["survival"] == pytest.approx([0.0, 0.25])
+
+
+def test_unpaired_samples_are_refused():
+    a = _table([1, 0], [1.0, 1.1])
+    b = _table([1, 0], [1.0, 1.2])
+    with pytest.raises(ValueError, match="plant.mass_scale"):
+        compare(a, b)
