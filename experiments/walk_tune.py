@@ -23,6 +23,7 @@ import os
 import time
 
 from experiments._plant import PLANT_DAMPING_HELP, apply_joint_damping
+from experiments.walk_scenarios import SCENARIOS
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 # PITFALLS.md's settings against stalls of batched MJX on a 2-core CPU (hzd walk and the tests use them too):
@@ -34,7 +35,7 @@ use_cpu_flags()
 
 COMMANDS = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (-0.5, 0.0), (0.0, 0.3), (0.0, -0.3), (0.5, 0.3)]
 #: The issue's joystick schedule (segment start [s], vx, vy), run with --joystick as an extra "command".
-JOYSTICK = [(0.0, 0.0, 0.0), (5.0, 0.5, 0.0), (10.0, 0.5, 0.3), (15.0, -0.3, 0.0)]
+JOYSTICK = SCENARIOS["joystick"]
 #: Scalar Params fields a grid may set directly (besides the per-axis keys fp_kp_x, ... below).
 SCALAR_KEYS = ("foot_moment_cap", "impact_height", "impact_tau_min", "tau_max", "stance_foot_pd", "pd_coupling",
                "acc_decay")
