@@ -176,7 +176,8 @@ class Params:
     stance_foot_pd: () 1.0: the PD of eq. 21 also drives the stance foot motor; 0.0 (default): the
         stance foot is left to the feedforward ("we leave the stance foot passive", Sec. III-A), and
         the PD uses the square (9, 9) Jacobian of the other nine motors; values between weight the
-        stance foot's share of the minimum-norm solve
+        stance foot's share of the minimum-norm solve. Only with pd_coupling > 0: in the decoupled form
+        no output row has a stance foot entry, so the stance foot gets no PD torque either way
     command_ff: (2,) feed-forward of the command filter's rate into the base x, y acceleration target
         (Sec. IV-B's regulator): a_xy += command_ff * dv^d/dt; 0: off; default COMMAND_FF (1, 0). Ours, not
         the paper's; a constant command is unaffected.

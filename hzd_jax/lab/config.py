@@ -160,7 +160,8 @@ class WalkingControllerConfig(_Strict):
         acc_decay: decay of its integral per control step [-].
     impact_height: swing-foot height above the stance foot that counts as touch-down [m];
     impact_tau_min: earliest phase of a touch-down [-]; tau_max: phase at which a step ends anyway [-].
-    stance_foot_pd: the PD also drives the stance foot motor (default: passive stance foot).
+    stance_foot_pd: the PD also drives the stance foot motor (default: passive stance foot); no effect
+        with pd_coupling 0, whose Jacobian has no stance foot entry.
     pd_coupling: which dy/dq_m eq. 21 inverts: 0 the decoupled form of the authors' released code
         (default), 1 the full stance-manifold Jacobian, between: the coupling entries scaled.
     foot_moment_cap: the stance foot torque is bounded by this fraction of the foot-moment limit of
