@@ -1,9 +1,10 @@
 """Paired comparison of two lab sweeps that drew the same samples (same config but the controller, same
 seed): overall survival, discordant pairs, and survival along every swept axis for both.
 
-    python -m experiments.sweep_ab RUN_A RUN_B [--names A,B] [--bins 4] [--out FILE.json]
+    python -m experiments.sweep_ab RUN_A RUN_B [--names A,B] [--bins 4] [--common] [--out FILE.json]
 
-RUN_A / RUN_B are `hzd sweep` run directories (their results.parquet). Rows are matched by `rollout`;
+RUN_A / RUN_B are `hzd sweep` run directories (their results.parquet, or the finished chunks of an
+interrupted sweep; --common then compares the rollouts both have). Rows are matched by `rollout`;
 every sample column (command.*, push.*, plant.*, gains.*, terrain.*, sensing.*) must agree, otherwise the
 two sweeps did not draw the same perturbations and the comparison would be unpaired (an error says which
 column differs). Axes with more than 8 distinct values are cut into --bins quantile bins.
@@ -23,18 +24,32 @@ SAMPLE_PREFIXES = ("command.", "push.", "plant.", "gains.", "terrain.", "sensing
 def load(run_dir) -> dict[str, np.ndarray]:
     import pyarrow.parquet as pq
 
+    import pyarrow as pa
+
     path = Path(run_dir) / "results.parquet"
-    if not path.exists():
+    chunks = sorted((Path(run_dir) / "chunks").glob("chunk_*.parquet"))
+    if path.exists():
+        t = pq.read_table(path).to_pydict()
+    elif chunks:  # an interrupted sweep: the chunks it finished
+        t = pa.concat_tables([pq.read_table(c) for c in chunks]).to_pydict()
+    else:
         raise FileNotFoundError(f"{path}: no results (run `hzd sweep` into {run_dir} first)")
-    t = pq.read_table(path).to_pydict()
     order = np.argsort(np.asarray(t["rollout"]))
     return {k: np.asarray(v)[order] for k, v in t.items()}
+
+
+def common(a: dict, b: dict) -> tuple[dict, dict]:
+    """The rows of both tables whose rollout index is in both (e.g. one sweep was interrupted)."""
+    keep = np.intersect1d(a["rollout"], b["rollout"])
+    pick = lambda t: {k: v[np.isin(t["rollout"], keep)] for k, v in t.items()}  # noqa: E731 (rows are sorted)
+    return pick(a), pick(b)
 
 
 def compare(a: dict, b: dict, bins: int = 4) -> dict:
     """Paired summary of two result tables (dicts of equal-length arrays)."""
     if not np.array_equal(a["rollout"], b["rollout"]):
-        raise ValueError(f"the sweeps have different rollouts ({len(a['rollout'])} and {len(b['rollout'])})")
+        raise ValueError(f"the sweeps have different rollouts ({len(a['rollout'])} and {len(b['rollout'])}); "
+                         "--common compares the rollouts both have")
     axes = [k for k in a if k.startswith(SAMPLE_PREFIXES)]
     for k in axes:
         va, vb = a[k], b.get(k)
@@ -73,12 +88,17 @@ def main(argv=None):
     ap.add_argument("run_b")
     ap.add_argument("--names", default="A,B", help="labels of the two runs, comma-separated")
     ap.add_argument("--bins", type=int, default=4)
+    ap.add_argument("--common", action="store_true",
+                    help="compare the rollouts both runs have (an interrupted sweep: its finished chunks)")
     ap.add_argument("--out")
     args = ap.parse_args(argv)
     names = args.names.split(",")
     if len(names) != 2:
         raise SystemExit(f"--names: two labels separated by ',', got {args.names!r}")
-    res = {"runs": {names[0]: str(args.run_a), names[1]: str(args.run_b)}, **compare(load(args.run_a), load(args.run_b), args.bins)}
+    ta, tb = load(args.run_a), load(args.run_b)
+    if args.common:
+        ta, tb = common(ta, tb)
+    res = {"runs": {names[0]: str(args.run_a), names[1]: str(args.run_b)}, **compare(ta, tb, args.bins)}
     a, b = names
     print(f"{res['rollouts']} paired rollouts: survival {a} {res['survival'][0]:.3f}, {b} {res['survival'][1]:.3f}; "
           f"only {a} {res['only_a']}, only {b} {res['only_b']}, both {res['both_survive']}, neither {res['neither']}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from experiments.sweep_ab import compare
+from experiments.sweep_ab import common, compare
 
 
 def _table(survived, mass):
@@ -35,3 +35,12 @@ def test_unpaired_samples_are_refused():
     b = _table([1, 0], [1.0, 1.2])
     with pytest.raises(ValueError, match="plant.mass_scale"):
         compare(a, b)
+
+
+def test_common_rollouts_of_an_interrupted_sweep():
+    a = _table([1, 0, 1, 0], [1.0, 1.1, 1.0, 1.1])
+    b = {k: v[:2] for k, v in _table([0, 0, 1, 1], [1.0, 1.1, 1.0, 1.1]).items()}  # only its first chunk
+    with pytest.raises(ValueError, match="--common"):
+        compare(a, b)
+    r = compare(*common(a, b))
+    assert r["rollouts"] == 2 and r["only_a"] == 1 and r["neither"] == 1
