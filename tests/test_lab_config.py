@@ -14,7 +14,7 @@ from hzd_jax.lab.config import ConfigError, load_config
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "smoke_stand.yaml"
 #: The sweep configs shipped in configs/ (other files there belong to other tools).
-SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml", "smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml")
+SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml", "smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml")
 
 
 def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:

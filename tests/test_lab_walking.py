@@ -27,7 +27,7 @@ from .test_lab_config import _write, assert_config_error
 
 REPO = Path(__file__).resolve().parents[1]
 GAIT = "gaits/single/gait_vx+0.50_vy+0.00.npz"
-WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml")
+WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml")
 
 
 def _gait_model_mismatch() -> str | None:
