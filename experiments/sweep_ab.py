@@ -18,20 +18,23 @@ from pathlib import Path
 
 import numpy as np
 
+from hzd_jax.lab.report import axis_groups
+
 SAMPLE_PREFIXES = ("command.", "push.", "plant.", "gains.", "terrain.", "sensing.")
 
 
 def load(run_dir) -> dict[str, np.ndarray]:
-    import pyarrow.parquet as pq
+    """A sweep's result table (lab.sweep's format), rows sorted by rollout."""
+    from hzd_jax.lab.sweep import read_table, table_path
 
-    import pyarrow as pa
-
-    path = Path(run_dir) / "results.parquet"
-    chunks = sorted((Path(run_dir) / "chunks").glob("chunk_*.parquet"))
+    run_dir = Path(run_dir)
+    path = table_path(run_dir / "results")
+    chunks = sorted((run_dir / "chunks").glob("chunk_*.*"))
     if path.exists():
-        t = pq.read_table(path).to_pydict()
+        t = read_table(path)
     elif chunks:  # an interrupted sweep: the chunks it finished
-        t = pa.concat_tables([pq.read_table(c) for c in chunks]).to_pydict()
+        parts = [read_table(c) for c in chunks]
+        t = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     else:
         raise FileNotFoundError(f"{path}: no results (run `hzd sweep` into {run_dir} first)")
     order = np.argsort(np.asarray(t["rollout"]))
@@ -63,23 +66,19 @@ def compare(a: dict, b: dict, bins: int = 4) -> dict:
            "both_survive": int((sa & sb).sum()), "only_a": int((sa & ~sb).sum()), "only_b": int((~sa & sb).sum()),
            "neither": int((~sa & ~sb).sum()), "axes": {}}
     for k in axes:
-        v = a[k]
-        if v.dtype.kind in "OUS":
-            groups = [(str(u), v == u) for u in np.unique(v)]
-        else:
-            u = np.unique(v)
-            if len(u) <= 1:
-                continue
-            if len(u) <= 8:
-                groups = [(float(x), v == x) for x in u]
-            else:
-                edges = np.quantile(v, np.linspace(0, 1, bins + 1))
-                groups = [(f"[{lo:.4g}, {hi:.4g}{']' if i == bins - 1 else ')'}",
-                           (v >= lo) & ((v <= hi) if i == bins - 1 else (v < hi)))
-                          for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
-        out["axes"][k] = [{"value": g, "n": int(s.sum()), "survival": [float(sa[s].mean()), float(sb[s].mean())]}
-                          for g, s in groups]
+        if a[k].dtype.kind not in "OUS" and len(np.unique(a[k])) <= 1:
+            continue  # a fixed number: nothing to compare along
+        groups = axis_groups(a[k], max_levels=8, n_bins=bins)
+        out["axes"][k] = [{"value": _label(v, last=i == len(groups) - 1), "n": int(s.sum()),
+                           "survival": [float(sa[s].mean()), float(sb[s].mean())]} for i, (v, s) in enumerate(groups)]
     return out
+
+
+def _label(value, last: bool):
+    """A group's value for the JSON: the level, or its quantile bin as text ([lo, hi), the last one closed)."""
+    if isinstance(value, tuple):
+        return f"[{value[0]:.4g}, {value[1]:.4g}{']' if last else ')'}"
+    return value if isinstance(value, str) else float(value)
 
 
 def main(argv=None):
@@ -95,10 +94,13 @@ def main(argv=None):
     names = args.names.split(",")
     if len(names) != 2:
         raise SystemExit(f"--names: two labels separated by ',', got {args.names!r}")
-    ta, tb = load(args.run_a), load(args.run_b)
-    if args.common:
-        ta, tb = common(ta, tb)
-    res = {"runs": {names[0]: str(args.run_a), names[1]: str(args.run_b)}, **compare(ta, tb, args.bins)}
+    try:
+        ta, tb = load(args.run_a), load(args.run_b)
+        if args.common:
+            ta, tb = common(ta, tb)
+        res = {"runs": {names[0]: str(args.run_a), names[1]: str(args.run_b)}, **compare(ta, tb, args.bins)}
+    except (FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"sweep_ab: {e}") from None
     a, b = names
     print(f"{res['rollouts']} paired rollouts: survival {a} {res['survival'][0]:.3f}, {b} {res['survival'][1]:.3f}; "
           f"only {a} {res['only_a']}, only {b} {res['only_b']}, both {res['both_survive']}, neither {res['neither']}")

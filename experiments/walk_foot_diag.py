@@ -17,7 +17,7 @@ swing hip pitch, knee, shin spring, tarsus, heel spring, foot), the PD's share J
 and that of the foot pitch's own PD term alone (pd_own), the swing foot's torques u_ff, u, u* [N m,
 motor side], and t_*: the swing foot joint torque [N m] that each output's PD term K_p,i y_i + K_d,i dy_i
 puts on the swing foot motor through -(dy/dq_m)^-1 (eq. 21; stance foot passive, the default). The run's
-gains are given by --kp / --kd.
+gains are given by --kp / --kd, its eq. 21 form by --pd-coupling (default: the controller's).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def main(argv=None):
     import mujoco
 
     from hzd_jax.commands.walk import parse_gains
-    from hzd_jax.control.controller import PAPER_KD, PAPER_KP, WalkingController
+    from hzd_jax.control.controller import PAPER_KD, PAPER_KP, PD_COUPLING, WalkingController
     from hzd_jax.control.gaits import load_gaits
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.model import assets, spec
@@ -50,6 +50,8 @@ def main(argv=None):
     ap.add_argument("--bins", type=int, default=10)
     ap.add_argument("--kp", default=None, help="the run's K_p, 9 comma-separated numbers (default the paper's)")
     ap.add_argument("--kd", default=None)
+    ap.add_argument("--pd-coupling", type=float, default=PD_COUPLING,
+                    help="the run's Params.pd_coupling (eq. 21's Jacobian; default the controller's)")
     ap.add_argument("--json", dest="json_out", default=None, help="write the table as JSON here")
     a = ap.parse_args(argv)
 
@@ -67,7 +69,7 @@ def main(argv=None):
         """(10, 9) joint-side torque per unit output PD term e_i (the controller's eq. 21; stance foot passive,
         the default)."""
         kin = nm.kinematics(q, st)
-        return jax.vmap(lambda e: ctl.pd_torque(kin, st, 0.0, e), out_axes=1)(jnp.eye(9, dtype=q.dtype))
+        return jax.vmap(lambda e: ctl.pd_torque(kin, st, 0.0, e, a.pd_coupling), out_axes=1)(jnp.eye(9, dtype=q.dtype))
 
     @jax.jit
     def plan(v_last, st, tau):

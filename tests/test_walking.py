@@ -26,7 +26,7 @@ LIB = default_library_path()
 pytestmark = pytest.mark.skipif(not LIB.exists(), reason=f"no gait library at {LIB}")
 
 
-def _walk(vx, vy, seconds, tmp_path=None, schedule=None, kp=None):
+def _walk(vx, vy, seconds, tmp_path=None, schedule=None):
     from hzd_jax.commands.walk import walk
 
     path = None
@@ -34,7 +34,7 @@ def _walk(vx, vy, seconds, tmp_path=None, schedule=None, kp=None):
         path = tmp_path / "schedule.json"
         path.write_text(json.dumps(schedule))
     s, rec, _ = walk(vx, vy, seconds, library=str(LIB), schedule=None if path is None else str(path),
-                     engine="mujoco", kp=kp)
+                     engine="mujoco")
     return s, rec
 
 

@@ -417,7 +417,7 @@ class WalkingController:
                     u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
         return ctrl, new, info
 
-    def pd_torque(self, kin, stance_right, stance_foot_pd, e, pd_coupling=1.0):
+    def pd_torque(self, kin, stance_right, stance_foot_pd, e, pd_coupling):
         """Eq. 21's joint-side PD torque (10,) for the output PD terms e = K_p y + K_d dy (9,):
         -W^1/2 pinv(dy/dq_m W^1/2) e, W = 1 except stance_foot_pd (clipped to [0, 1]) at the stance foot;
         dy/dq_m the stance-manifold Jacobian with the entries outside decoupled_mask scaled by pd_coupling."""

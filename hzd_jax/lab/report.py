@@ -44,22 +44,30 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _binned(x: np.ndarray, y: np.ndarray, max_levels: int = 10):
-    """(labels, centers, mean y, count) of y over the distinct values of x, or 8 quantile bins."""
+def axis_groups(x: np.ndarray, max_levels: int = 10, n_bins: int = 8) -> list[tuple[object, np.ndarray]]:
+    """The rollouts grouped along one swept axis: [(value, mask)], value the level (str or float) for a
+    text axis or one with at most max_levels distinct values, else (lo, hi) of n_bins quantile bins
+    (empty bins left out; each bin [lo, hi), the last one closed)."""
     if x.dtype.kind in "OUS":
-        levels = sorted(set(x.tolist()))
-        return [str(v) for v in levels], np.arange(len(levels)), np.array([y[x == v].mean() for v in levels]), \
-            np.array([(x == v).sum() for v in levels])
+        return [(str(v), x == v) for v in sorted(set(x.tolist()))]
     levels = np.unique(x)
     if len(levels) <= max_levels:
-        return [f"{v:.3g}" for v in levels], levels, np.array([y[x == v].mean() for v in levels]), \
-            np.array([(x == v).sum() for v in levels])
-    edges = np.unique(np.quantile(x, np.linspace(0, 1, 9)))
+        return [(v, x == v) for v in levels]
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, n_bins + 1)))
     b = np.clip(np.digitize(x, edges[1:-1]), 0, len(edges) - 2)
-    c = 0.5 * (edges[:-1] + edges[1:])
-    ok = np.array([(b == i).any() for i in range(len(c))])
-    return ([f"{v:.3g}" for v in c[ok]], c[ok], np.array([y[b == i].mean() for i in range(len(c)) if ok[i]]),
-            np.array([(b == i).sum() for i in range(len(c)) if ok[i]]))
+    return [((edges[i], edges[i + 1]), b == i) for i in range(len(edges) - 1) if (b == i).any()]
+
+
+def _binned(x: np.ndarray, y: np.ndarray, max_levels: int = 10):
+    """(labels, centers, mean y, count) of y over the distinct values of x, or 8 quantile bins."""
+    groups = axis_groups(x, max_levels)
+    if x.dtype.kind in "OUS":
+        centers = np.arange(len(groups))
+        labels = [v for v, _ in groups]
+    else:
+        centers = np.array([0.5 * (v[0] + v[1]) if isinstance(v, tuple) else v for v, _ in groups])
+        labels = [f"{c:.3g}" for c in centers]
+    return labels, centers, np.array([y[g].mean() for _, g in groups]), np.array([g.sum() for _, g in groups])
 
 
 def fig_survival_vxvy(t: dict, path: Path) -> Path:
