@@ -7,7 +7,9 @@ RUN_A / RUN_B are `hzd sweep` run directories (their results.parquet, or the fin
 interrupted sweep; --common then compares the rollouts both have). Rows are matched by `rollout`;
 every sample column (command.*, push.*, plant.*, gains.*, terrain.*, sensing.*) must agree, otherwise the
 two sweeps did not draw the same perturbations and the comparison would be unpaired (an error says which
-column differs). Axes with more than 8 distinct values are cut into --bins quantile bins.
+column differs). Axes with more than 8 distinct values are cut into --bins quantile bins. For
+one-factor-at-a-time sweeps (a `factors` config) a factor's axis counts only the rollouts that vary it
+and the nominal ones, and the summary adds both runs' envelopes (lab.report.envelope).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hzd_jax.lab.report import axis_groups
+from hzd_jax.lab.report import axis_groups, envelope, factor_rows
 
 SAMPLE_PREFIXES = ("command.", "push.", "plant.", "gains.", "terrain.", "sensing.")
 
@@ -65,12 +67,21 @@ def compare(a: dict, b: dict, bins: int = 4) -> dict:
            "mean_t_survived": [float(np.mean(a["t_survived"])), float(np.mean(b["t_survived"]))],
            "both_survive": int((sa & sb).sum()), "only_a": int((sa & ~sb).sum()), "only_b": int((~sa & sb).sum()),
            "neither": int((~sa & ~sb).sum()), "axes": {}}
+    if "factor" in a and not np.array_equal(a["factor"], b.get("factor")):
+        raise ValueError("column 'factor' differs between the sweeps: the samples are not paired")
     for k in axes:
         if a[k].dtype.kind not in "OUS" and len(np.unique(a[k])) <= 1:
             continue  # a fixed number: nothing to compare along
-        groups = axis_groups(a[k], max_levels=8, n_bins=bins)
+        rows = factor_rows(a, k)
+        ra, rb = sa[rows], sb[rows]
+        groups = axis_groups(a[k][rows], max_levels=8, n_bins=bins)
         out["axes"][k] = [{"value": _label(v, last=i == len(groups) - 1), "n": int(s.sum()),
-                           "survival": [float(sa[s].mean()), float(sb[s].mean())]} for i, (v, s) in enumerate(groups)]
+                           "survival": [float(ra[s].mean()), float(rb[s].mean())]} for i, (v, s) in enumerate(groups)]
+    if "factor" in a:
+        factors = [f for f in dict.fromkeys(a["factor"].astype(str).tolist()) if f != "nominal"]
+        ea, eb = envelope(a, factors), envelope(b, factors)
+        out["envelope"] = {x["factor"]: {"base": x["base"], "tolerated": [x["tolerated"], y["tolerated"]]}
+                           for x, y in zip(ea, eb)}
     return out
 
 
@@ -104,6 +115,8 @@ def main(argv=None):
     a, b = names
     print(f"{res['rollouts']} paired rollouts: survival {a} {res['survival'][0]:.3f}, {b} {res['survival'][1]:.3f}; "
           f"only {a} {res['only_a']}, only {b} {res['only_b']}, both {res['both_survive']}, neither {res['neither']}")
+    for k, e in res.get("envelope", {}).items():
+        print(f"  envelope {k} (base {e['base']}): tolerated {a} {e['tolerated'][0]}, {b} {e['tolerated'][1]}")
     for k, rows in res["axes"].items():
         cells = ", ".join(f"{r['value']}: {r['survival'][0]:.2f}/{r['survival'][1]:.2f}" for r in rows)
         print(f"  {k} ({a}/{b}): {cells}")

@@ -14,7 +14,8 @@ from hzd_jax.lab.config import ConfigError, load_config
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "smoke_stand.yaml"
 #: The sweep configs shipped in configs/ (other files there belong to other tools).
-SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml", "smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml")
+SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml", "smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml",
+                 "walk_envelope.yaml", "walk_envelope_kp15.yaml")
 
 
 def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:
@@ -48,6 +49,11 @@ def test_shipped_configs_load():
     ("fixed: {push.force: 10}\ngrid: {push.force: [1, 2]}\n", "'grid.push.force'", "also set in 'fixed.push.force'"),
     ("record_hz: 300\n", "'record_hz'", "divides 1000"),
     ("controller: {kind: running}\n", "'controller'", "kind"),
+    ("factors: {plant.mass_scale: []}\n", "'factors.plant.mass_scale'", "non-empty list"),
+    ("factors: {plant.mass_scale: [1.0, 0]}\n", "'factors.plant.mass_scale[1]'", "a number in (0, 10]"),
+    ("factors: {plant.mass: [1.0]}\n", "'factors.plant.mass'", "unknown parameter"),
+    ("grid: {push.force: [0]}\nfactors: {push.force: [1, 2]}\n", "'factors.push.force'", "also set in 'grid.push.force'"),
+    ("factors: {command.vx: [0.5]}\n", "'factors.command.vx'", "the 'stand' controller holds still"),
 ])
 def test_bad_config_names_file_key_expected(tmp_path, text, key, expected):
     assert_config_error(_write(tmp_path, text), key, expected)
@@ -127,3 +133,52 @@ def test_joystick_schedules(tmp_path):
     assert js.shape == (3, 3, 2) and not js.any()
     with pytest.raises(ConfigError, match="'joystick'.*holds still"):
         config.from_dict({"joystick": {"vx": [0.0, 1.0]}}, "x.yaml")
+
+
+def test_factors_one_at_a_time(tmp_path):
+    text = ("seed: 4\nfixed: {plant.friction: 0.8}\ngrid: {push.force: [0, 50]}\n"
+            "factors: {plant.mass_scale: [0.9, 1.1], sensing.delay: [2]}\n"
+            "random: {n: 3, axes: {push.direction: {dist: uniform, low: 0, high: 360}}}\n")
+    cfg = load_config(_write(tmp_path, text))
+    assert cfg.n_cases() == 4 and cfg.n_rollouts() == 2 * 4 * 3
+    assert cfg.swept_axes() == ["push.force", "plant.mass_scale", "sensing.delay", "push.direction"]
+    assert sweep.cases(cfg) == [("nominal", {}), ("plant.mass_scale", {"plant.mass_scale": 0.9}),
+                                ("plant.mass_scale", {"plant.mass_scale": 1.1}), ("sensing.delay", {"sensing.delay": 2})]
+    s = sweep.samples(cfg)
+    assert len(s) == 24
+    # grid point major, then the case, random draw minor; each case changes its factor only
+    assert [p["push.force"] for p in s[::12]] == [0, 50]
+    assert [p["factor"] for p in s[:12:3]] == ["nominal", "plant.mass_scale", "plant.mass_scale", "sensing.delay"]
+    assert [(p["plant.mass_scale"], p["sensing.delay"]) for p in s[:12:3]] == [(1.0, 0), (0.9, 0), (1.1, 0), (1.0, 2)]
+    assert all(p["plant.friction"] == 0.8 for p in s)
+    assert len({tuple(p["push.direction"] for p in s[i:i + 3]) for i in range(0, 24, 3)}) == 1  # the same draws
+    # without factors: no 'factor' key, and the stored config has no 'factors' (old run dirs still resume)
+    plain = load_config(SMOKE)
+    assert sweep.cases(plain) == [("", {})] and "factor" not in sweep.samples(plain)[0]
+    assert "factors" not in config.resolved(plain) and config.resolved(cfg)["factors"]["sensing.delay"] == [2]
+    assert config.from_dict(config.resolved(cfg)) == cfg
+
+
+def test_envelope_of_a_known_table():
+    from hzd_jax.lab.report import envelope, factor_rows
+
+    # nominal: 4 rows, all survive; mass 0.8: 1 of 4, 0.9: 4 of 4, 1.1: 3 of 4 (75 %), 1.2: 4 of 4 (beyond a gap)
+    f = ["nominal"] * 4 + ["plant.mass_scale"] * 16 + ["push.force"] * 4
+    mass = [1.0] * 4 + [0.8] * 4 + [0.9] * 4 + [1.1] * 4 + [1.2] * 4 + [1.0] * 4
+    push = [0.0] * 20 + [100.0] * 4
+    surv = [1] * 4 + [1, 0, 0, 0] + [1] * 4 + [1, 1, 1, 0] + [1] * 4 + [0] * 4
+    n = len(f)
+    t = {"rollout": np.arange(n), "factor": np.array(f), "plant.mass_scale": np.array(mass), "push.force": np.array(push),
+         "survived": np.array(surv, bool), "cause": np.array(["" if s else "fall" for s in surv]),
+         "vel_rmse": np.linspace(0.01, 0.2, n), "tau_peak": np.full(n, 5.0)}
+    np.testing.assert_array_equal(factor_rows(t, "push.force"), [True] * 4 + [False] * 16 + [True] * 4)
+    env = {e["factor"]: e for e in envelope(t, ["plant.mass_scale", "push.force"])}
+    m = env["plant.mass_scale"]
+    assert m["base"] == 1.0 and m["tolerated"] == [0.9, 1.0]  # 1.1 falls short, so 1.2 is not reached
+    assert [(r["value"], r["rollouts"], r["survival"]) for r in m["values"]] == [
+        (0.8, 4, 0.25), (0.9, 4, 1.0), (1.0, 4, 1.0), (1.1, 4, 0.75), (1.2, 4, 1.0)]
+    assert m["values"][0]["cause"] == "fall" and m["values"][1]["cause"] == ""
+    p = env["push.force"]
+    assert p["tolerated"] == [0.0, 0.0] and p["values"][1]["survival"] == 0.0 and p["values"][1]["vel_rmse"] is None
+    t["survived"][:4] = False  # the nominal case itself fails: nothing is tolerated
+    assert envelope(t, ["plant.mass_scale"])[0]["tolerated"] is None

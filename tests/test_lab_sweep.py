@@ -111,3 +111,23 @@ def test_cli_json_and_report(run, capsys):
     assert main(["render", str(out), "--which", "median", "--json"]) == 0
     m = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert m["rollout"] == int(np.load(out / "trajectories.npz")["median/rollout"])
+
+
+def test_one_factor_at_a_time_sweep_and_envelope(tmp_path):
+    """factors: the table names each rollout's factor, and the report has the envelope (4 robots x 0.5 s,
+    the same compiled rollout as above)."""
+    text = TEXT.replace("grid: {push.force: [0, 250]}", "factors: {push.force: [250]}").replace("n: 3", "n: 2")
+    cfg = config.from_dict(__import__("yaml").safe_load(text))
+    out = tmp_path / "run"
+    sweep.run_sweep(cfg, out, progress=False)
+    t = sweep.read_table(out / "results.parquet")
+    assert list(t["factor"]) == ["nominal"] * 2 + ["push.force"] * 2
+    np.testing.assert_array_equal(t["push.force"], [0, 0, 250, 250])
+    from hzd_jax.lab.report import make_report
+
+    r = make_report(out, render=False)
+    (e,) = r["envelope"]
+    assert e["factor"] == "push.force" and e["base"] == 0.0 and [v["value"] for v in e["values"]] == [0.0, 250.0]
+    assert [v["survival"] for v in e["values"]] == [float(np.mean(t["survived"][:2])), float(np.mean(t["survived"][2:]))]
+    assert "Robustness envelope" in (out / "report" / "index.html").read_text()
+    assert any(p.endswith("envelope.png") for p in r["pngs"])

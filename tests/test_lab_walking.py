@@ -27,7 +27,8 @@ from .test_lab_config import _write, assert_config_error
 
 REPO = Path(__file__).resolve().parents[1]
 GAIT = "gaits/single/gait_vx+0.50_vy+0.00.npz"
-WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml")
+WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml", "walk_envelope.yaml",
+                "walk_envelope_kp15.yaml")
 
 
 def _gait_model_mismatch() -> str | None:
@@ -106,6 +107,14 @@ def test_shipped_walk_configs():
     assert sweep.plan(smoke, sweep.samples(smoke)).__len__() == 1  # one chunk, one compiled rollout
     big = load_config(REPO / "configs" / "walk_robustness.yaml")
     assert big.n_rollouts() >= 1000 and big.duration == 10.0
+    env, env15 = (load_config(REPO / "configs" / n) for n in ("walk_envelope.yaml", "walk_envelope_kp15.yaml"))
+    assert env.n_rollouts() == 3078 and len(sweep.plan(env, sweep.samples(env))) == 3  # one scene: one compile
+    assert max(env.grid["command.vx"]) <= 0.9  # stays on the heightfield for the 10 s
+    # the K_p x 1.5 variant draws the same samples (paired comparison) and differs only in the gains
+    assert sweep.samples(env) == sweep.samples(env15)
+    from hzd_jax.control.controller import PAPER_KP
+
+    assert env15.controller.kp == tuple(1.5 * k for k in PAPER_KP) and env.controller.kp is None
 
 
 def test_library_paths_resolve_against_the_repository(tmp_path, monkeypatch):

@@ -44,3 +44,21 @@ def test_common_rollouts_of_an_interrupted_sweep():
         compare(a, b)
     r = compare(*common(a, b))
     assert r["rollouts"] == 2 and r["only_a"] == 1 and r["neither"] == 1
+
+
+def test_one_factor_at_a_time_sweeps():
+    # 2 nominal rows, 2 rows varying mass (1.1), 2 varying push (100 N); per factor only its rows and the nominal
+    f = np.array(["nominal"] * 2 + ["plant.mass_scale"] * 2 + ["push.force"] * 2)
+    a = _table([1, 1, 0, 0, 1, 1], [1.0, 1.0, 1.1, 1.1, 1.0, 1.0])
+    b = _table([1, 1, 1, 1, 0, 1], [1.0, 1.0, 1.1, 1.1, 1.0, 1.0])
+    for t in (a, b):
+        t.update(factor=f, **{"push.force": np.array([0, 0, 0, 0, 100, 100], float)},
+                 cause=np.where(t["survived"], "", "joint_limit"), vel_rmse=np.full(6, 0.1), tau_peak=np.full(6, 5.0))
+    r = compare(a, b)
+    mass = {row["value"]: (row["n"], row["survival"]) for row in r["axes"]["plant.mass_scale"]}
+    assert mass == {1.0: (2, [1.0, 1.0]), 1.1: (2, [0.0, 1.0])}  # the push rows (mass 1.0) are left out
+    assert r["envelope"]["plant.mass_scale"] == {"base": 1.0, "tolerated": [[1.0, 1.0], [1.0, 1.1]]}
+    assert r["envelope"]["push.force"]["tolerated"] == [[0.0, 100.0], [0.0, 0.0]]
+    b["factor"] = f[::-1]
+    with pytest.raises(ValueError, match="'factor'"):
+        compare(a, b)

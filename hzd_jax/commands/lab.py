@@ -45,6 +45,9 @@ def _cmd_report(args) -> int:
 
     s = make_report(args.run_dir, render=not args.no_video)
     human = f"wrote {s['report']} ({s['bytes'] / 1e6:.1f} MB, {len(s['pngs'])} PNGs, videos {s['videos']})"
+    for e in s["envelope"]:
+        tol = "none" if e["tolerated"] is None else f"{e['tolerated'][0]:g} .. {e['tolerated'][1]:g}"
+        human += f"\n{e['factor']}: tolerated {tol} {e['unit']} (base {e['base']:g})"
     if s["render_error"]:
         human += f"\nno video: {s['render_error']}"
     emit(s, args.json, human)

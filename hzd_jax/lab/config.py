@@ -2,8 +2,9 @@
 
 A sweep varies named per-rollout parameters (`PARAMS`, e.g. ``push.force``). Every
 parameter has a default; a config fixes some (`fixed`), puts some on a Cartesian
-`grid`, and draws some at random (`random`, seeded). With both a grid and random
-axes, every grid point is combined with each of the `random.n` draws.
+`grid`, varies some one at a time (`factors`: a robustness envelope, each value with the
+others at base), and draws some at random (`random`, seeded). Every grid point is combined
+with each one-at-a-time case and each of the `random.n` draws.
 
 Bad input raises `ConfigError` (a ValueError) with one message naming the file,
 the key and what was expected, e.g.
@@ -274,6 +275,10 @@ class SweepConfig(_Strict):
     failure: failure thresholds.
     fixed: parameter values for the whole sweep (override PARAMS defaults).
     grid: parameter -> list of values (Cartesian product).
+    factors: one factor at a time: parameter -> list of values. Each value is run with every other
+        factor at its base value (fixed, else the default), plus one 'nominal' case with all of them
+        at base; the cases are crossed with the grid and the random draws. The table's 'factor'
+        column names the parameter a rollout varies ('nominal' for the base case).
     random: seeded random axes.
     joystick: random command schedules (None: constant commands).
     """
@@ -287,17 +292,22 @@ class SweepConfig(_Strict):
     failure: FailureConfig = Field(default_factory=FailureConfig)
     fixed: dict[str, Any] = Field(default_factory=dict)
     grid: dict[str, tuple[Any, ...]] = Field(default_factory=dict)
+    factors: dict[str, tuple[Any, ...]] = Field(default_factory=dict)
     random: RandomConfig | None = None
     joystick: JoystickConfig | None = None
+
+    def n_cases(self) -> int:
+        """One-factor-at-a-time cases: the nominal one plus one per factor value (1 without factors)."""
+        return 1 + sum(len(v) for v in self.factors.values())
 
     def n_rollouts(self) -> int:
         n = 1
         for v in self.grid.values():
             n *= len(v)
-        return n * (self.random.n if self.random else 1)
+        return n * self.n_cases() * (self.random.n if self.random else 1)
 
     def swept_axes(self) -> list[str]:
-        return list(self.grid) + (list(self.random.axes) if self.random else [])
+        return list(self.grid) + list(self.factors) + (list(self.random.axes) if self.random else [])
 
 
 def default_config() -> SweepConfig:
@@ -346,7 +356,8 @@ def _loc(loc: tuple) -> str:
 def _semantic_checks(cfg: SweepConfig, where: str) -> None:
     """Checks pydantic cannot express: parameter names, ranges, exclusivity."""
     seen: dict[str, str] = {}
-    sections = [("fixed", cfg.fixed), ("grid", cfg.grid)] + ([("random.axes", cfg.random.axes)] if cfg.random else [])
+    sections = ([("fixed", cfg.fixed), ("grid", cfg.grid), ("factors", cfg.factors)]
+                + ([("random.axes", cfg.random.axes)] if cfg.random else []))
     for section, entries in sections:
         for name in entries:
             key = f"{section}.{name}"
@@ -357,11 +368,12 @@ def _semantic_checks(cfg: SweepConfig, where: str) -> None:
             seen[name] = key
     for name, v in cfg.fixed.items():
         PARAMS[name].check(v, f"{where}: key 'fixed.{name}'")
-    for name, vs in cfg.grid.items():
-        if len(vs) == 0:
-            raise ConfigError(f"{where}: key 'grid.{name}': expected a non-empty list of values")
-        for i, v in enumerate(vs):
-            PARAMS[name].check(v, f"{where}: key 'grid.{name}[{i}]'")
+    for section, entries in (("grid", cfg.grid), ("factors", cfg.factors)):
+        for name, vs in entries.items():
+            if len(vs) == 0:
+                raise ConfigError(f"{where}: key '{section}.{name}': expected a non-empty list of values")
+            for i, v in enumerate(vs):
+                PARAMS[name].check(v, f"{where}: key '{section}.{name}[{i}]'")
     if cfg.random:
         for name, d in cfg.random.axes.items():
             spec, key = PARAMS[name], f"random.axes.{name}"
@@ -399,7 +411,8 @@ def _semantic_checks(cfg: SweepConfig, where: str) -> None:
     # controller-specific checks (the standing hold cannot follow a speed command)
     if cfg.controller.kind == "stand":
         for name in ("command.vx", "command.vy"):
-            vals = list(cfg.grid.get(name, ())) + ([cfg.fixed[name]] if name in cfg.fixed else [])
+            vals = (list(cfg.grid.get(name, ())) + list(cfg.factors.get(name, ()))
+                    + ([cfg.fixed[name]] if name in cfg.fixed else []))
             if cfg.random and name in cfg.random.axes:
                 raise ConfigError(f"{where}: key 'random.axes.{name}': the 'stand' controller holds still; expected no speed command")
             if any(v != 0 for v in vals):
@@ -509,5 +522,9 @@ def with_library(cfg: SweepConfig, path: str | Path, where: str = "--library") -
 
 
 def resolved(cfg: SweepConfig) -> dict:
-    """The config with every default filled in (what is stored next to the results)."""
-    return json.loads(cfg.model_dump_json())
+    """The config with every default filled in (what is stored next to the results). An empty
+    `factors` is left out, so run directories written before that key existed still resume."""
+    out = json.loads(cfg.model_dump_json())
+    if not out.get("factors"):
+        out.pop("factors", None)
+    return out

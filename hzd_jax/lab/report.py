@@ -3,7 +3,8 @@
     page = make_report("runs/smoke")      # RUN_DIR/report/index.html and RUN_DIR/report/*.png
 
 Figures: survival over (vx, vy) and along each swept axis (2-D map over the first
-two grid axes), velocity tracking of the worst / median / best rollouts (paper
+two grid axes), the one-factor-at-a-time robustness envelope (figure and table) of a
+config with `factors`, velocity tracking of the worst / median / best rollouts (paper
 Fig. 7-like), phase portraits of the left knee and hip pitch (Fig. 6-like),
 torque distributions against the motor limits, metric histograms, a table of the
 worst cases, the renderings (GIF and tiles, Fig. 8-like) when present, and the
@@ -89,6 +90,90 @@ def fig_survival_vxvy(t: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+def factor_rows(t: dict, axis: str) -> np.ndarray:
+    """Rows that tell about `axis`: all of them, or for a one-factor-at-a-time factor only the rows that
+    vary it and the nominal ones (the other factors' rows hold it at base and would dilute it)."""
+    if "factor" not in t:
+        return np.ones(len(t["rollout"]), bool)
+    f = t["factor"].astype(str)
+    return (f == axis) | (f == "nominal") if axis in set(f.tolist()) else np.ones(len(f), bool)
+
+
+ENVELOPE_SURVIVAL = 0.9  # a factor value is tolerated when at least this share of its rollouts survive
+
+
+def envelope(t: dict, factors: list[str], threshold: float = ENVELOPE_SURVIVAL) -> list[dict]:
+    """The one-factor-at-a-time robustness envelope: per factor, its base value (that of the nominal
+    rows), the tolerated range (the widest run of values around base, each with survival >= threshold;
+    None where base itself falls short) and per value: rollouts, survival, median velocity RMSE and
+    peak torque of the survivors, and the most common failure cause."""
+    f = t["factor"].astype(str)
+    nominal = f == "nominal"
+    out = []
+    for k in factors:
+        x = t[k]
+        base = x[nominal][0].item() if nominal.any() else None
+        rows = factor_rows(t, k)
+        levels = sorted(set(x[rows].tolist()), key=lambda v: (isinstance(v, str), v))
+        per = []
+        for v in levels:
+            sel = rows & (x == v)
+            alive = sel & t["survived"].astype(bool)
+            dead = sel & ~t["survived"].astype(bool)
+            causes, counts = np.unique(t["cause"][dead], return_counts=True) if dead.any() else ((), ())
+            per.append({"value": v, "rollouts": int(sel.sum()), "survival": float(t["survived"][sel].mean()),
+                        "vel_rmse": float(np.median(t["vel_rmse"][alive])) if alive.any() else None,
+                        "tau_peak": float(np.median(t["tau_peak"][alive])) if alive.any() else None,
+                        "cause": str(causes[int(np.argmax(counts))]) if len(counts) else ""})
+        ok = [r["survival"] >= threshold for r in per]
+        i = next((j for j, r in enumerate(per) if r["value"] == base), None)
+        lo = hi = None
+        if i is not None and ok[i] and not isinstance(base, str):
+            a = b = i
+            while a > 0 and ok[a - 1]:
+                a -= 1
+            while b < len(per) - 1 and ok[b + 1]:
+                b += 1
+            lo, hi = per[a]["value"], per[b]["value"]
+        out.append({"factor": k, "unit": PARAMS[k].unit, "base": base, "tolerated": None if lo is None else [lo, hi],
+                    "values": per})
+    return out
+
+
+def fig_envelope(env: list[dict], path: Path, threshold: float = ENVELOPE_SURVIVAL) -> Path | None:
+    if not env:
+        return None
+    plt = _plt()
+    n = len(env)
+    cols = min(n, 3)
+    rows = int(np.ceil(n / cols))
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    for e, ax in zip(env, axs.flat):
+        vals = [r["value"] for r in e["values"]]
+        surv = [r["survival"] for r in e["values"]]
+        xs = np.arange(len(vals)) if any(isinstance(v, str) for v in vals) else np.asarray(vals, float)
+        ax.plot(xs, surv, "o-")
+        if e["base"] in vals:
+            j = vals.index(e["base"])
+            ax.plot([xs[j]], [surv[j]], "s", color="k", label="nominal")
+            ax.legend(fontsize=7, loc="lower left")
+        if e["tolerated"] is not None:
+            lo, hi = (xs[vals.index(v)] for v in e["tolerated"])
+            ax.axvspan(lo, hi, color="tab:green", alpha=0.15)
+        ax.axhline(threshold, color="gray", lw=0.8, ls="--")
+        if isinstance(xs, np.ndarray) and xs.dtype.kind == "i":
+            ax.set_xticks(xs, [str(v) for v in vals], fontsize=8)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel(f"{e['factor']} [{e['unit']}]")
+        ax.set_ylabel("survival rate")
+        ax.grid(alpha=0.3)
+    for ax in list(axs.flat)[n:]:
+        ax.axis("off")
+    fig.suptitle(f"robustness envelope, one factor at a time (shaded: survival >= {threshold:.0%})")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def fig_survival_axes(t: dict, axes: list[str], path: Path) -> Path | None:
     if not axes:
         return None
@@ -99,7 +184,8 @@ def fig_survival_axes(t: dict, axes: list[str], path: Path) -> Path | None:
     fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
     s = t["survived"].astype(float)
     for a, ax in zip(axes, axs.flat):
-        labels, c, mean, cnt = _binned(t[a], s)
+        rows = factor_rows(t, a)
+        labels, c, mean, cnt = _binned(t[a][rows], s[rows])
         ax.plot(np.arange(len(c)), mean, "o-")
         ax.set_xticks(np.arange(len(c)), labels, rotation=45 if len(c) > 5 else 0, fontsize=8)
         ax.set_ylim(-0.05, 1.05)
@@ -254,9 +340,12 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
     meta = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
-    axes = list(cfg.get("grid", {})) + list((cfg.get("random") or {}).get("axes", {}))
+    factors = list(cfg.get("factors") or {})
+    axes = list(cfg.get("grid", {})) + factors + list((cfg.get("random") or {}).get("axes", {}))
     figs: list[tuple[Path | None, str]] = []
     figs.append((fig_survival_vxvy(t, out / "survival_vxvy.png"), "survival over the commanded (vx, vy)"))
+    env = envelope(t, factors) if factors else []
+    figs.append((fig_envelope(env, out / "envelope.png"), "robustness envelope: survival against each factor, the others at base"))
     figs.append((fig_survival_axes(t, axes, out / "survival_axes.png"), "survival along each swept axis"))
     grid_axes = list(cfg.get("grid", {}))
     if len(grid_axes) >= 2:
@@ -298,7 +387,7 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
                 figs.append((p, f"{w} rollout ({what})"))
     # worst cases
     order = np.argsort(t["score"], kind="stable")[:10]
-    cols = ["rollout", "cause", "fail_time", "score", "vel_rmse", "out_rmse", "tau_peak", "slip"] + axes
+    cols = ["rollout", "cause", "fail_time", "score", "vel_rmse", "out_rmse", "tau_peak", "slip"] + (["factor"] if factors else []) + axes
     worst = [{c: (t[c][i].item() if hasattr(t[c][i], "item") else t[c][i]) for c in cols} for i in order]
     surv = float(np.mean(t["survived"]))
     causes = {k: int(v) for k, v in zip(*np.unique(t["cause"], return_counts=True))}
@@ -316,6 +405,12 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
              f"<h1>Sweep report: {html.escape(cfg['name'])}</h1>", _table(summary_rows)]
     if render_error:
         parts.append(f"<p><b>No video:</b> {html.escape(render_error)}</p>")
+    if env:
+        parts += [f"<h2>Robustness envelope (one factor at a time; tolerated: survival &gt;= {ENVELOPE_SURVIVAL:.0%})</h2>",
+                  _table([{"factor": e["factor"], "unit": e["unit"], "base": e["base"],
+                           "tolerated": "none" if e["tolerated"] is None else f"{_fmt(e['tolerated'][0])} .. {_fmt(e['tolerated'][1])}",
+                           "survival by value": ", ".join(f"{_fmt(r['value'])}: {r['survival']:.0%}" for r in e["values"])}
+                          for e in env])]
     parts += [_img(p, c) for p, c in figs]
     parts += ["<h2>Worst cases</h2>", _table(worst),
               "<h2>Provenance</h2>", f"<pre>{html.escape(json.dumps(prov, indent=1, default=str))}</pre>",
@@ -326,4 +421,4 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
     tmp.replace(page)
     return {"report": str(page), "pngs": sorted(str(p) for p, _ in figs if p is not None and str(p).endswith(".png")),
             "videos": [v["gif"] for v in videos], "render_error": render_error, "rollouts": int(len(t["rollout"])),
-            "survival_rate": surv, "bytes": page.stat().st_size}
+            "survival_rate": surv, "envelope": env, "bytes": page.stat().st_size}

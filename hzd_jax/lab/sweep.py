@@ -66,8 +66,17 @@ def seeds(cfg: SweepConfig) -> dict:
     return {"params": params, "joystick": joystick, "noise": int(noise.generate_state(1)[0])}
 
 
+def cases(cfg: SweepConfig) -> list[tuple[str, dict]]:
+    """The one-factor-at-a-time cases [(factor, {parameter: value})]: ('nominal', {}) first, then each
+    value of each factor in config order; [('', {})] for a config without factors."""
+    if not cfg.factors:
+        return [("", {})]
+    return [("nominal", {})] + [(k, {k: v}) for k, vs in cfg.factors.items() for v in vs]
+
+
 def samples(cfg: SweepConfig) -> list[dict]:
-    """One dict of every parameter per rollout, in rollout-id order (grid point major, random draw minor)."""
+    """One dict of every parameter per rollout, in rollout-id order (grid point major, then the
+    one-factor-at-a-time case, random draw minor). With factors, each dict also has 'factor'."""
     base = {k: s.default for k, s in PARAMS.items()}
     for k, v in cfg.fixed.items():
         base[k] = PARAMS[k].check(v, f"fixed.{k}")
@@ -81,11 +90,15 @@ def samples(cfg: SweepConfig) -> list[dict]:
         draws = [{k: cols[k][i] for k in cols} for i in range(cfg.random.n)]
     out = []
     for g in grid:
-        for d in draws:
-            p = dict(base)
-            p.update(zip(names, g))
-            p.update(d)
-            out.append(p)
+        for factor, change in cases(cfg):
+            for d in draws:
+                p = dict(base)
+                p.update(zip(names, g))
+                p.update(change)
+                p.update(d)
+                if factor:
+                    p["factor"] = factor
+                out.append(p)
     return out
 
 
@@ -349,6 +362,8 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
     for k in PARAMS:
         v = [sample_list[r][k] for r in rids]
         table[k] = np.array(v) if PARAMS[k].choices else np.asarray(v, np.float64)
+    if cfg.factors:
+        table["factor"] = np.array([sample_list[r]["factor"] for r in rids])
     table.update(cols)
     cand = _candidates(cols["score"])
     if traj is not None:
