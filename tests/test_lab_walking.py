@@ -28,7 +28,7 @@ from .test_lab_config import _write, assert_config_error
 REPO = Path(__file__).resolve().parents[1]
 GAIT = "gaits/single/gait_vx+0.50_vy+0.00.npz"
 WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml", "walk_envelope.yaml",
-                "walk_envelope_kp15.yaml")
+                "walk_envelope_kp15.yaml", "walk_envelope_kd2.yaml")
 
 
 def _gait_model_mismatch() -> str | None:
@@ -107,14 +107,17 @@ def test_shipped_walk_configs():
     assert sweep.plan(smoke, sweep.samples(smoke)).__len__() == 1  # one chunk, one compiled rollout
     big = load_config(REPO / "configs" / "walk_robustness.yaml")
     assert big.n_rollouts() >= 1000 and big.duration == 10.0
-    env, env15 = (load_config(REPO / "configs" / n) for n in ("walk_envelope.yaml", "walk_envelope_kp15.yaml"))
+    env, env15, envd2 = (load_config(REPO / "configs" / n) for n in ("walk_envelope.yaml", "walk_envelope_kp15.yaml",
+                                                                     "walk_envelope_kd2.yaml"))
     assert env.n_rollouts() == 3078 and len(sweep.plan(env, sweep.samples(env))) == 3  # one scene: one compile
     assert max(env.grid["command.vx"]) <= 0.9  # stays on the heightfield for the 10 s
-    # the K_p x 1.5 variant draws the same samples (paired comparison) and differs only in the gains
-    assert sweep.samples(env) == sweep.samples(env15)
-    from hzd_jax.control.controller import PAPER_KP
+    # the K_p x 1.5 and K_d x 2 variants draw the same samples (paired comparison) and differ only in the gains
+    assert sweep.samples(env) == sweep.samples(env15) == sweep.samples(envd2)
+    from hzd_jax.control.controller import PAPER_KD, PAPER_KP
 
-    assert env15.controller.kp == tuple(1.5 * k for k in PAPER_KP) and env.controller.kp is None
+    assert env15.controller.kp == tuple(1.5 * k for k in PAPER_KP) and env15.controller.kd is None
+    assert envd2.controller.kd == tuple(2 * k for k in PAPER_KD) and envd2.controller.kp is None
+    assert env.controller.kp is None and env.controller.kd is None
 
 
 def test_library_paths_resolve_against_the_repository(tmp_path, monkeypatch):
