@@ -182,3 +182,13 @@ def test_envelope_of_a_known_table():
     assert p["tolerated"] == [0.0, 0.0] and p["values"][1]["survival"] == 0.0 and p["values"][1]["vel_rmse"] is None
     t["survived"][:4] = False  # the nominal case itself fails: nothing is tolerated
     assert envelope(t, ["plant.mass_scale"])[0]["tolerated"] is None
+    # a text factor: the levels that reach the threshold
+    kinds = {"rollout": np.arange(6), "factor": np.array(["nominal"] * 2 + ["terrain.kind"] * 4),
+             "terrain.kind": np.array(["flat"] * 2 + ["step"] * 2 + ["slope"] * 2), "survived": np.array([1, 1, 1, 0, 1, 1], bool),
+             "cause": np.array(["", "", "", "fall", "", ""]), "vel_rmse": np.ones(6), "tau_peak": np.ones(6)}
+    (e,) = envelope(kinds, ["terrain.kind"])
+    assert e["base"] == "flat" and e["tolerated"] == ["flat", "slope"]
+    assert [(r["value"], r["survival"]) for r in e["values"]] == [("flat", 1.0), ("slope", 1.0), ("step", 0.5)]
+    from hzd_jax.lab.report import _tolerated
+
+    assert _tolerated(e) == "flat, slope" and _tolerated(m) == "0.9 .. 1" and _tolerated({"base": 1.0, "tolerated": None}) == "none"

@@ -104,8 +104,9 @@ ENVELOPE_SURVIVAL = 0.9  # a factor value is tolerated when at least this share 
 
 def envelope(t: dict, factors: list[str], threshold: float = ENVELOPE_SURVIVAL) -> list[dict]:
     """The one-factor-at-a-time robustness envelope: per factor, its base value (that of the nominal
-    rows), the tolerated range (the widest run of values around base, each with survival >= threshold;
-    None where base itself falls short) and per value: rollouts, survival, median velocity RMSE and
+    rows), the tolerated range ([lo, hi]: the widest run of values around base, each with survival >=
+    threshold; None where base itself falls short; for a text factor such as terrain.kind, the list of
+    levels with survival >= threshold) and per value: rollouts, survival, median velocity RMSE and
     peak torque of the survivors, and the most common failure cause."""
     f = t["factor"].astype(str)
     nominal = f == "nominal"
@@ -128,7 +129,11 @@ def envelope(t: dict, factors: list[str], threshold: float = ENVELOPE_SURVIVAL) 
         ok = [r["survival"] >= threshold for r in per]
         i = next((j for j, r in enumerate(per) if r["value"] == base), None)
         lo = hi = None
-        if i is not None and ok[i] and not isinstance(base, str):
+        if isinstance(base, str):
+            out.append({"factor": k, "unit": PARAMS[k].unit, "base": base, "values": per,
+                        "tolerated": [r["value"] for r, good in zip(per, ok) if good]})
+            continue
+        if i is not None and ok[i]:
             a = b = i
             while a > 0 and ok[a - 1]:
                 a -= 1
@@ -157,7 +162,7 @@ def fig_envelope(env: list[dict], path: Path, threshold: float = ENVELOPE_SURVIV
             j = vals.index(e["base"])
             ax.plot([xs[j]], [surv[j]], "s", color="k", label="nominal")
             ax.legend(fontsize=7, loc="lower left")
-        if e["tolerated"] is not None:
+        if e["tolerated"] and not isinstance(e["base"], str):
             lo, hi = (xs[vals.index(v)] for v in e["tolerated"])
             ax.axvspan(lo, hi, color="tab:green", alpha=0.15)
         ax.axhline(threshold, color="gray", lw=0.8, ls="--")
@@ -172,6 +177,16 @@ def fig_envelope(env: list[dict], path: Path, threshold: float = ENVELOPE_SURVIV
     fig.suptitle(f"robustness envelope, one factor at a time (shaded: survival >= {threshold:.0%})")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _tolerated(e: dict) -> str:
+    """An envelope entry's tolerated range as text: 'lo .. hi', the levels of a text factor, or 'none'."""
+    tol = e["tolerated"]
+    if not tol:
+        return "none"
+    if isinstance(e["base"], str):
+        return ", ".join(tol)
+    return f"{_fmt(tol[0])} .. {_fmt(tol[1])}"
 
 
 def fig_survival_axes(t: dict, axes: list[str], path: Path) -> Path | None:
@@ -408,7 +423,7 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
     if env:
         parts += [f"<h2>Robustness envelope (one factor at a time; tolerated: survival &gt;= {ENVELOPE_SURVIVAL:.0%})</h2>",
                   _table([{"factor": e["factor"], "unit": e["unit"], "base": e["base"],
-                           "tolerated": "none" if e["tolerated"] is None else f"{_fmt(e['tolerated'][0])} .. {_fmt(e['tolerated'][1])}",
+                           "tolerated": _tolerated(e),
                            "survival by value": ", ".join(f"{_fmt(r['value'])}: {r['survival']:.0%}" for r in e["values"])}
                           for e in env])]
     parts += [_img(p, c) for p, c in figs]
