@@ -62,3 +62,20 @@ def test_one_factor_at_a_time_sweeps():
     b["factor"] = f[::-1]
     with pytest.raises(ValueError, match="'factor'"):
         compare(a, b)
+
+
+def test_envelope_compare_figure(tmp_path):
+    from experiments.envelope_compare import envelopes, figure
+
+    f = np.array(["nominal"] * 2 + ["plant.mass_scale"] * 2)
+    runs = []
+    for surv in ([1, 1, 0, 1], [1, 1, 1, 1]):
+        t = _table(surv, [1.0, 1.0, 1.1, 1.1])
+        t.update(factor=f, cause=np.where(t["survived"], "", "fall"), vel_rmse=np.full(4, 0.1), tau_peak=np.full(4, 5.0))
+        runs.append(t)
+    envs = envelopes(runs)
+    assert [e[0]["tolerated"] for e in envs] == [[1.0, 1.0], [1.0, 1.1]]  # 1.1: 50 % against 100 %
+    out = figure(envs, ["a", "b"], tmp_path / "env.png")
+    assert out.exists() and out.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="factors"):
+        envelopes([_table([1, 0], [1.0, 1.1])])
