@@ -28,7 +28,7 @@ from .test_lab_config import _write, assert_config_error
 REPO = Path(__file__).resolve().parents[1]
 GAIT = "gaits/single/gait_vx+0.50_vy+0.00.npz"
 WALK_CONFIGS = ("smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml", "walk_envelope.yaml",
-                "walk_envelope_kp15.yaml", "walk_envelope_kd2.yaml")
+                "walk_envelope_kp15.yaml", "walk_envelope_kd2.yaml", "walk_envelope_kp15_kd2.yaml")
 
 
 def _gait_model_mismatch() -> str | None:
@@ -118,6 +118,9 @@ def test_shipped_walk_configs():
     assert env15.controller.kp == tuple(1.5 * k for k in PAPER_KP) and env15.controller.kd is None
     assert envd2.controller.kd == tuple(2 * k for k in PAPER_KD) and envd2.controller.kp is None
     assert env.controller.kp is None and env.controller.kd is None
+    both = load_config(REPO / "configs" / "walk_envelope_kp15_kd2.yaml")
+    assert sweep.samples(both) == sweep.samples(env)
+    assert (both.controller.kp, both.controller.kd) == (env15.controller.kp, envd2.controller.kd)
 
 
 def test_library_paths_resolve_against_the_repository(tmp_path, monkeypatch):
