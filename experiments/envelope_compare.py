@@ -16,45 +16,33 @@ from pathlib import Path
 import numpy as np
 
 from experiments.sweep_ab import load
-from hzd_jax.lab.report import ENVELOPE_SURVIVAL, _plt, _save, _tolerated, envelope
+from hzd_jax.lab.report import (ENVELOPE_SURVIVAL, envelope, envelope_x, factors_of, panel_grid, save_panels,
+                                 survival_panel, tolerated_text)
 
 
 def envelopes(tables: list[dict]) -> list[list[dict]]:
     """lab.report.envelope of each table, over the first table's factors (in their order)."""
     if any("factor" not in t for t in tables):
         raise ValueError("every run must come from a config with `factors` (its table has no 'factor' column)")
-    factors = [f for f in dict.fromkeys(tables[0]["factor"].astype(str).tolist()) if f != "nominal"]
+    factors = factors_of(tables[0])
     return [envelope(t, factors) for t in tables]
 
 
 def figure(envs: list[list[dict]], names: list[str], path: Path) -> Path:
-    plt = _plt()
-    n = len(envs[0])
-    cols = min(n, 3)
-    rows = int(np.ceil(n / cols))
-    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
-    for j, ax in enumerate(axs.flat[:n]):
+    fig, axes = panel_grid(len(envs[0]))
+    for j, ax in enumerate(axes):
         e0 = envs[0][j]
         for env, name in zip(envs, names):
             e = env[j]
-            vals = [r["value"] for r in e["values"]]
-            xs = np.arange(len(vals)) if any(isinstance(v, str) for v in vals) else np.asarray(vals, float)
-            ax.plot(xs, [r["survival"] for r in e["values"]], "o-", ms=4, label=f"{name} ({_tolerated(e)})")
+            ax.plot(envelope_x(e)[1], [r["survival"] for r in e["values"]], "o-", ms=4, label=f"{name} ({tolerated_text(e)})")
         if isinstance(e0["base"], str):
             ax.set_xticks(np.arange(len(e0["values"])), [r["value"] for r in e0["values"]], fontsize=8)
         else:
             ax.axvline(e0["base"], color="k", lw=0.8, ls=":")
         ax.axhline(ENVELOPE_SURVIVAL, color="gray", lw=0.8, ls="--")
-        ax.set_ylim(-0.05, 1.05)
-        ax.set_xlabel(f"{e0['factor']} [{e0['unit']}]")
-        ax.set_ylabel("survival rate")
-        ax.grid(alpha=0.3)
+        survival_panel(ax, f"{e0['factor']} [{e0['unit']}]")
         ax.legend(fontsize=6, loc="lower left", title="run (tolerated)", title_fontsize=6)
-    for ax in list(axs.flat)[n:]:
-        ax.axis("off")
-    fig.suptitle(f"robustness envelopes, one factor at a time (dotted: nominal; dashed: {ENVELOPE_SURVIVAL:.0%})")
-    fig.tight_layout()
-    return _save(fig, path)
+    return save_panels(fig, f"robustness envelopes, one factor at a time (dotted: nominal; dashed: {ENVELOPE_SURVIVAL:.0%})", path)
 
 
 def main(argv=None) -> dict:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hzd_jax.lab.report import axis_groups, envelope, factor_rows
+from hzd_jax.lab.report import axis_groups, envelope, factor_rows, factors_of
 
 SAMPLE_PREFIXES = ("command.", "push.", "plant.", "gains.", "terrain.", "sensing.")
 
@@ -78,7 +78,7 @@ def compare(a: dict, b: dict, bins: int = 4) -> dict:
         out["axes"][k] = [{"value": _label(v, last=i == len(groups) - 1), "n": int(s.sum()),
                            "survival": [float(ra[s].mean()), float(rb[s].mean())]} for i, (v, s) in enumerate(groups)]
     if "factor" in a:
-        factors = [f for f in dict.fromkeys(a["factor"].astype(str).tolist()) if f != "nominal"]
+        factors = factors_of(a)
         ea, eb = envelope(a, factors), envelope(b, factors)
         out["envelope"] = {x["factor"]: {"base": x["base"], "tolerated": [x["tolerated"], y["tolerated"]]}
                            for x, y in zip(ea, eb)}

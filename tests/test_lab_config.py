@@ -190,6 +190,6 @@ def test_envelope_of_a_known_table():
     (e,) = envelope(kinds, ["terrain.kind"])
     assert e["base"] == "flat" and e["tolerated"] == ["flat", "slope"]
     assert [(r["value"], r["survival"]) for r in e["values"]] == [("flat", 1.0), ("slope", 1.0), ("step", 0.5)]
-    from hzd_jax.lab.report import _tolerated
+    from hzd_jax.lab.report import tolerated_text
 
-    assert _tolerated(e) == "flat, slope" and _tolerated(m) == "0.9 .. 1" and _tolerated({"base": 1.0, "tolerated": None}) == "none"
+    assert tolerated_text(e) == "flat, slope" and tolerated_text(m) == "0.9 .. 1" and tolerated_text({"base": 1.0, "tolerated": None}) == "none"

@@ -45,10 +45,10 @@ def _cmd_report(args) -> int:
 
     s = make_report(args.run_dir, render=not args.no_video)
     human = f"wrote {s['report']} ({s['bytes'] / 1e6:.1f} MB, {len(s['pngs'])} PNGs, videos {s['videos']})"
-    from ..lab.report import _tolerated
+    from ..lab.report import tolerated_text
 
     for e in s["envelope"]:
-        human += f"\n{e['factor']}: tolerated {_tolerated(e)} {e['unit']} (base {e['base']})"
+        human += f"\n{e['factor']}: tolerated {tolerated_text(e)} {e['unit']} (base {e['base']})"
     if s["render_error"]:
         human += f"\nno video: {s['render_error']}"
     emit(s, args.json, human)

@@ -45,6 +45,31 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def panel_grid(n: int, cols: int = 3):
+    """(fig, the first n axes) of a grid of survival panels, up to `cols` per row; the unused ones hidden."""
+    plt = _plt()
+    cols = min(n, cols)
+    rows = int(np.ceil(n / cols))
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    for ax in list(axs.flat)[n:]:
+        ax.axis("off")
+    return fig, list(axs.flat)[:n]
+
+
+def survival_panel(ax, xlabel: str) -> None:
+    """The common look of a survival-rate panel."""
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("survival rate")
+    ax.grid(alpha=0.3)
+
+
+def save_panels(fig, title: str, path: Path) -> Path:
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def axis_groups(x: np.ndarray, max_levels: int = 10, n_bins: int = 8) -> list[tuple[object, np.ndarray]]:
     """The rollouts grouped along one swept axis: [(value, mask)], value the level (str or float) for a
     text axis or one with at most max_levels distinct values, else (lo, hi) of n_bins quantile bins
@@ -145,18 +170,19 @@ def envelope(t: dict, factors: list[str], threshold: float = ENVELOPE_SURVIVAL) 
     return out
 
 
+def envelope_x(e: dict) -> tuple[list, np.ndarray]:
+    """An envelope entry's values and their x positions (0, 1, ... for a text factor)."""
+    vals = [r["value"] for r in e["values"]]
+    return vals, (np.arange(len(vals)) if any(isinstance(v, str) for v in vals) else np.asarray(vals, float))
+
+
 def fig_envelope(env: list[dict], path: Path, threshold: float = ENVELOPE_SURVIVAL) -> Path | None:
     if not env:
         return None
-    plt = _plt()
-    n = len(env)
-    cols = min(n, 3)
-    rows = int(np.ceil(n / cols))
-    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
-    for e, ax in zip(env, axs.flat):
-        vals = [r["value"] for r in e["values"]]
+    fig, axes = panel_grid(len(env))
+    for e, ax in zip(env, axes):
+        vals, xs = envelope_x(e)
         surv = [r["survival"] for r in e["values"]]
-        xs = np.arange(len(vals)) if any(isinstance(v, str) for v in vals) else np.asarray(vals, float)
         ax.plot(xs, surv, "o-")
         if e["base"] in vals:
             j = vals.index(e["base"])
@@ -166,20 +192,18 @@ def fig_envelope(env: list[dict], path: Path, threshold: float = ENVELOPE_SURVIV
             lo, hi = (xs[vals.index(v)] for v in e["tolerated"])
             ax.axvspan(lo, hi, color="tab:green", alpha=0.15)
         ax.axhline(threshold, color="gray", lw=0.8, ls="--")
-        if isinstance(xs, np.ndarray) and xs.dtype.kind == "i":
+        if xs.dtype.kind == "i":
             ax.set_xticks(xs, [str(v) for v in vals], fontsize=8)
-        ax.set_ylim(-0.05, 1.05)
-        ax.set_xlabel(f"{e['factor']} [{e['unit']}]")
-        ax.set_ylabel("survival rate")
-        ax.grid(alpha=0.3)
-    for ax in list(axs.flat)[n:]:
-        ax.axis("off")
-    fig.suptitle(f"robustness envelope, one factor at a time (shaded: survival >= {threshold:.0%})")
-    fig.tight_layout()
-    return _save(fig, path)
+        survival_panel(ax, f"{e['factor']} [{e['unit']}]")
+    return save_panels(fig, f"robustness envelope, one factor at a time (shaded: survival >= {threshold:.0%})", path)
 
 
-def _tolerated(e: dict) -> str:
+def factors_of(t: dict) -> list[str]:
+    """The one-factor-at-a-time factors of a result table, in the order its rows vary them."""
+    return [f for f in dict.fromkeys(t["factor"].astype(str).tolist()) if f != "nominal"]
+
+
+def tolerated_text(e: dict) -> str:
     """An envelope entry's tolerated range as text: 'lo .. hi', the levels of a text factor, or 'none'."""
     tol = e["tolerated"]
     if not tol:
@@ -192,26 +216,15 @@ def _tolerated(e: dict) -> str:
 def fig_survival_axes(t: dict, axes: list[str], path: Path) -> Path | None:
     if not axes:
         return None
-    plt = _plt()
-    n = len(axes)
-    cols = min(n, 3)
-    rows = int(np.ceil(n / cols))
-    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    fig, panels = panel_grid(len(axes))
     s = t["survived"].astype(float)
-    for a, ax in zip(axes, axs.flat):
+    for a, ax in zip(axes, panels):
         rows = factor_rows(t, a)
         labels, c, mean, cnt = _binned(t[a][rows], s[rows])
         ax.plot(np.arange(len(c)), mean, "o-")
         ax.set_xticks(np.arange(len(c)), labels, rotation=45 if len(c) > 5 else 0, fontsize=8)
-        ax.set_ylim(-0.05, 1.05)
-        ax.set_xlabel(f"{a} [{PARAMS[a].unit}]")
-        ax.set_ylabel("survival rate")
-        ax.grid(alpha=0.3)
-    for ax in list(axs.flat)[n:]:
-        ax.axis("off")
-    fig.suptitle("survival along each swept axis (random axes: 8 quantile bins)")
-    fig.tight_layout()
-    return _save(fig, path)
+        survival_panel(ax, f"{a} [{PARAMS[a].unit}]")
+    return save_panels(fig, "survival along each swept axis (random axes: 8 quantile bins)", path)
 
 
 def fig_survival_map(t: dict, a: str, b: str, path: Path) -> Path:
@@ -423,7 +436,7 @@ def make_report(run_dir: str | Path, render: bool = True) -> dict:
     if env:
         parts += [f"<h2>Robustness envelope (one factor at a time; tolerated: survival &gt;= {ENVELOPE_SURVIVAL:.0%})</h2>",
                   _table([{"factor": e["factor"], "unit": e["unit"], "base": e["base"],
-                           "tolerated": _tolerated(e),
+                           "tolerated": tolerated_text(e),
                            "survival by value": ", ".join(f"{_fmt(r['value'])}: {r['survival']:.0%}" for r in e["values"])}
                           for e in env])]
     parts += [_img(p, c) for p, c in figs]
