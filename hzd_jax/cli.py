@@ -9,17 +9,10 @@ summary is then printed as the last line of standard output.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-
-def emit(summary: dict, as_json: bool, human: str | None = None) -> None:
-    """Print the human summary, then (with --json) the JSON summary as the last line."""
-    if human:
-        print(human)
-    if as_json:
-        print(json.dumps(summary, sort_keys=True, default=float))
+from .commands._output import emit, run_reporting
 
 
 # ----------------------------------------------------------------- model
@@ -130,17 +123,15 @@ def build_parser() -> argparse.ArgumentParser:
     from . import commands
 
     for mod in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if mod.name.startswith("_"):  # helpers (_output, _checks), not subcommands
+            continue
         importlib.import_module(f"{commands.__name__}.{mod.name}").register(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as e:  # bad input: one clear line, no traceback
-        print(f"hzd: error: {e}", file=sys.stderr)
-        return 2
+    return run_reporting(args.func, args)  # bad input (hzd_jax.errors): one clear line, no traceback
 
 
 if __name__ == "__main__":

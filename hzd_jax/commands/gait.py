@@ -23,7 +23,7 @@ def _explain(stats: dict, vx: float, vy: float) -> str:
 
 
 def _cmd_optimize(args) -> int:
-    from ..cli import emit
+    from ._output import emit
     from ..gait.optimize import solve_gait
     from ..gaitlib.record import GaitRecord
 
@@ -48,7 +48,7 @@ def _cmd_optimize(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from ..cli import emit
+    from ._output import emit
     from ..gait.plots import plot_gait
     from ..gaitlib.record import GaitRecord
 

@@ -17,7 +17,7 @@ import sys
 
 
 def _cmd_build(args) -> int:
-    from hzd_jax.cli import emit
+    from ._output import emit
     from hzd_jax.gaitlib.build import build
     from hzd_jax.gaitlib.config import load_config
     from hzd_jax.gaitlib.summary import format_summary
@@ -37,7 +37,7 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_polish(args) -> int:
-    from hzd_jax.cli import emit
+    from ._output import emit
     from hzd_jax.gaitlib.config import load_config
     from hzd_jax.gaitlib.polish import polish
     from hzd_jax.gaitlib.summary import format_summary
@@ -53,7 +53,7 @@ def _cmd_polish(args) -> int:
 
 
 def _cmd_status(args) -> int:
-    from hzd_jax.cli import emit
+    from ._output import emit
     from hzd_jax.gaitlib.build import progress_report
     from hzd_jax.gaitlib.config import load_config
 
@@ -67,7 +67,7 @@ def _cmd_status(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from hzd_jax.cli import emit
+    from ._output import emit
     from hzd_jax.gaitlib.summary import format_summary, library_file_summary
 
     s = library_file_summary(args.library)
@@ -76,7 +76,7 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from hzd_jax.cli import emit
+    from ._output import emit
     from hzd_jax.gaitlib.plots import plot_library
 
     s = plot_library(args.library, args.out, domain=args.domain)

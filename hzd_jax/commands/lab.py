@@ -19,7 +19,7 @@ use_cpu_flags()
 
 
 def _cmd_sweep(args) -> int:
-    from ..cli import emit
+    from ._output import emit
     from ..lab.config import load_config
     from ..lab.sweep import run_sweep
 
@@ -40,7 +40,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from ..cli import emit
+    from ._output import emit
     from ..lab.report import make_report
 
     s = make_report(args.run_dir, render=not args.no_video)
@@ -56,7 +56,7 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_render(args) -> int:
-    from ..cli import emit
+    from ._output import emit
     from ..lab.render import render_rollout
 
     s = render_rollout(args.run_dir, args.which)

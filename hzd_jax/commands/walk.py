@@ -130,7 +130,7 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
 
 
 def _cmd_walk(args) -> int:
-    from ..cli import emit
+    from ._output import emit
 
     s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start,
                        kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"), pd_coupling=args.pd_coupling)

@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import GaitFileError
+
 FORMAT_VERSION = 1
 STEP_TIME = 0.4  # [s] paper Table I
 DEGREE = 6
@@ -41,10 +43,6 @@ COEF_SHAPES = {"alpha": (2, 9, 7), "ddq": (2, 22, 7), "p_xy": (2, 2, 7), "v_xy":
 TRAJ_FIELDS = ("t", "qpos", "qvel", "qacc", "ctrl", "wrench")
 STAT_KEYS = ("success", "status", "iterations", "objective", "seconds", "max_constraint_violation",
              "regression_error_ddq", "dynamics_residual_mujoco")
-
-
-class GaitFileError(ValueError):
-    """A gait or library file is missing, malformed, or built for another model."""
 
 
 @dataclasses.dataclass

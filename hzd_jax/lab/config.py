@@ -27,9 +27,7 @@ from typing import Annotated, Any, Literal, Union
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
-
-class ConfigError(ValueError):
-    """A config file is malformed; the message names the file, the key and what was expected."""
+from ..errors import ConfigError
 
 
 # ------------------------------------------------------------------ parameters
