@@ -10,6 +10,7 @@ refuses to write a double's gaits into gaits/ (test_double_cannot_write_shipped_
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -44,11 +45,23 @@ def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None,
     bump: list of [vx, vy, extra, [wx, wy]]: the solve at (vx, vy) returns objective + extra (a worse
     local optimum) unless warm-started from (wx, wy),
     "raise" (raises RuntimeError), or "from vx,vy" (a warm start from that neighbour fails);
-    sleep: seconds per solve; log: file that gets one JSON line per finished solve.
+    sleep: seconds per solve; log: file that gets one JSON line per finished solve;
+    hold: {"after": n, "release": path, "marker_dir": dir}: once the log holds n solves, a solve writes
+    marker_dir/held_<pid> and blocks until the file `release` exists (a deterministic moment to interrupt).
     """
     o = dict(options or {})
     warm = None if warm_start is None else [round(warm_start.vx, 9) + 0.0, round(warm_start.vy, 9) + 0.0]
     time.sleep(float(o.get("sleep", 0.0)))
+    if "hold" in o:
+        h, log = o["hold"], Path(o["log"])
+        release = Path(h["release"])
+        if not release.exists() and log.exists() and len(log.read_text().splitlines()) >= int(h["after"]):
+            (Path(h["marker_dir"]) / f"held_{os.getpid()}").write_text(f"{vx} {vy}")
+            t0 = time.monotonic()
+            while not release.exists():  # waits for a condition, not for a time
+                if time.monotonic() - t0 > 600:
+                    raise RuntimeError("hold: never released")
+                time.sleep(0.01)
     how = {(round(a, 6), round(b, 6)): h for a, b, h in o.get("fail", [])}.get((round(vx, 6), round(vy, 6)))
     if how == "raise":
         raise RuntimeError(f"scripted crash at ({vx}, {vy})")
@@ -317,23 +330,67 @@ print(json.dumps({{"solved": s["solved"], "this_run": s["solved_this_run"], "bef
 """
 
 
+def _children(pid: int) -> set[int]:
+    """Process ids of pid's children (Linux /proc)."""
+    out = set()
+    for t in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            out |= {int(c) for c in (t / "children").read_text().split()}
+    return out
+
+
+def _alive(pid: int) -> bool:
+    """pid exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def _default_sigint():
+    """In the child: Ctrl-C's default (a shell's background job, e.g. under nohup, inherits it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
 def test_resume_after_kill(tmp_path, sig):
-    """Really kill -9 (or Ctrl-C) a running build (2 worker processes) mid-way, then resume it."""
-    opts = {"log": str(tmp_path / "solves.log"), "sleep": 0.8}
+    """Really kill -9 (or Ctrl-C) a running build (2 worker processes) mid-way, then resume it.
+
+    The moment is deterministic: after 4 solves every solve blocks (the double's `hold`) until the
+    test releases it; the signal is sent once both workers are held, so no gait is half-finished
+    (solved but its file not yet written) and none can finish after the signal."""
+    markers = tmp_path / "held"
+    markers.mkdir()
+    release = tmp_path / "release"
+    opts = {"log": str(tmp_path / "solves.log"),
+            "hold": {"after": 4, "release": str(release), "marker_dir": str(markers)}}
     script = _BUILD_SCRIPT.format(solver=DOUBLE, opts=opts, out=str(tmp_path / "lib.npz"))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
     bd = tmp_path / "lib.npz.build"
-    t0 = time.time()
-    while len(list(bd.glob("gait_*.npz"))) < 4 and time.time() - t0 < 120:
-        time.sleep(0.05)
-    p.send_signal(sig)
-    assert p.wait(30) != 0
+    p = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.DEVNULL, text=True, preexec_fn=_default_sigint)
+    try:
+        t0 = time.monotonic()
+        while len(list(markers.iterdir())) < 2:
+            assert p.poll() is None, "the build ended before it was interrupted"
+            assert time.monotonic() - t0 < 300, "the build never reached its hold"
+            time.sleep(0.02)
+        workers = _children(p.pid)
+        assert workers, "no worker processes"
+        p.send_signal(sig)
+        assert p.wait(60) != 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     n_killed = len(list(bd.glob("gait_*.npz")))
-    assert 4 <= n_killed < 12
-    time.sleep(1.5)  # orphaned workers (if any survived) would finish their solves now
-    assert len(list(bd.glob("gait_*.npz"))) == n_killed, "workers outlived their killed parent"
+    assert 4 <= n_killed < 12 and n_killed == len(_log(tmp_path))
+    t0 = time.monotonic()
+    while any(_alive(w) for w in workers):  # PR_SET_PDEATHSIG (kill -9) or the build's close (Ctrl-C)
+        assert time.monotonic() - t0 < 60, f"workers outlived their killed parent: {workers}"
+        time.sleep(0.02)
+    assert len(list(bd.glob("gait_*.npz"))) == n_killed
+    release.write_text("go")
     r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
