@@ -87,6 +87,9 @@ def stand(seconds: float = 2.0, engine: str = "mjx") -> dict:
 
 
 def _cmd_stand(args) -> int:
+    from .commands import _checks
+
+    _checks.seconds(args.seconds)
     s = stand(args.seconds, args.engine)
     human = (f"{s['engine']}: {'stood' if s['survived'] else 'FELL'} for {s['seconds']} s; pelvis height min "
              f"{s['pelvis_height_min']:.4f} m, achilles residual max {s['constraint_residual_max'] * 1e3:.3f} mm, "

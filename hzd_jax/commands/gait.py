@@ -23,7 +23,14 @@ def _explain(stats: dict, vx: float, vy: float) -> str:
 
 
 def _cmd_optimize(args) -> int:
+    from . import _checks
     from ._output import emit
+
+    _checks.number(args.vx, "--vx", what="a speed [m/s]")
+    _checks.number(args.vy, "--vy", what="a speed [m/s]")
+    _checks.positive_int(args.max_iter, "--max-iter")
+    _checks.number(args.max_seconds, "--max-seconds", 0.0, 1e6, low_open=True, what="a wall-time limit [s]")
+    _checks.out_file(args.out)  # before the solve (minutes), not after it
     from ..gait.optimize import solve_gait
     from ..gaitlib.record import GaitRecord
 
@@ -48,7 +55,10 @@ def _cmd_optimize(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from . import _checks
     from ._output import emit
+
+    _checks.out_dir(args.out)
     from ..gait.plots import plot_gait
     from ..gaitlib.record import GaitRecord
 

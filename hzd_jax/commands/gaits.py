@@ -76,7 +76,10 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from . import _checks
     from ._output import emit
+
+    _checks.out_dir(args.out)
     from hzd_jax.gaitlib.plots import plot_library
 
     s = plot_library(args.library, args.out, domain=args.domain)

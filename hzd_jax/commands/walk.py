@@ -81,6 +81,10 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
     m = assets.load_model(terrain)
     lib, x0s = load_gaits(path, assets.file_hash())
     sched = load_schedule(schedule) if schedule else Schedule.constant(vx, vy)
+    from . import _checks
+
+    for c in np.asarray(sched.commands, float):  # clamping silently would walk another speed than asked
+        _checks.speed_in_box(*c, lib.vx_axis, lib.vy_axis, f"{schedule}: segments" if schedule else "--vx/--vy")
     v0 = np.asarray(sched.commands[0], float)
     nominal = NominalModel.from_mjmodel(assets.load_model("flat"))
     ctl = WalkingController(nominal, lib.step_time)
@@ -130,8 +134,16 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
 
 
 def _cmd_walk(args) -> int:
+    from . import _checks
     from ._output import emit
 
+    _checks.seconds(args.seconds)
+    _checks.number(args.vx, "--vx", what="a speed [m/s]")
+    _checks.number(args.vy, "--vy", what="a speed [m/s]")
+    if args.out:
+        _checks.out_file(args.out)
+    if args.plots:
+        _checks.out_dir(args.plots, "--plots")
     s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start,
                        kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"), pd_coupling=args.pd_coupling)
     if args.plots:

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..gaitlib.library import GaitLibrary, load_library
-from ..gaitlib.record import COEF_FIELDS, STEP_TIME, GaitFileError, GaitRecord, load_library_arrays
+from ..gaitlib.record import COEF_FIELDS, STEP_TIME, GaitFileError, GaitRecord, open_npz, load_library_arrays
 
 
 def library_from_record(rec: GaitRecord, dtype=jnp.float32) -> GaitLibrary:
@@ -21,14 +21,12 @@ def library_from_record(rec: GaitRecord, dtype=jnp.float32) -> GaitLibrary:
 def load_gaits(path: str | Path, model_hash: str | None = None, dtype=jnp.float32):
     """(GaitLibrary, x0 (n_vx, n_vy, 2, 45) NumPy) from a library file or a single gait file.
 
-    A single gait file is recognised by its 'alpha' of shape (2, 9, 7). model_hash, when
+    A single gait file is recognised by its scalar 'vx' (a library has 'vx_axis'). model_hash, when
     given, must match the file's (a single gait's meta['model_hash'] when it has one).
     """
     path = Path(path)
-    if not path.exists():
-        raise GaitFileError(f"gait file not found: {path}")
-    with np.load(path, allow_pickle=False) as z:
-        single = "alpha" in z.files and z["alpha"].shape == (2, 9, 7)
+    with open_npz(path) as z:  # a missing, empty or truncated file: GaitFileError naming it
+        single = "meta" in z.files and "vx_axis" not in z.files and "vx" in z.files
     if single:
         rec = GaitRecord.load(path)
         mh = rec.meta.get("model_hash")

@@ -84,24 +84,53 @@ class GaitRecord:
     @classmethod
     def load(cls, path: str | Path) -> "GaitRecord":
         path = Path(path)
-        z = _open_npz(path)
+        z = open_npz(path)
+        with z:
+            missing = [k for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS + ("vx", "vy", "stats", "meta") if k not in z.files]
+            if missing:
+                raise GaitFileError(f"{path}: not a gait file: missing arrays {missing}")
+            a = _read_arrays(z, path)
         try:
-            kw = {k: z[k] for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS}
-            rec = cls(vx=float(z["vx"]), vy=float(z["vy"]), stats=json.loads(str(z["stats"])),
-                      meta=json.loads(str(z["meta"])), **kw)
-        except KeyError as e:
-            raise GaitFileError(f"{path}: missing key {e}") from e
+            kw = {k: a[k] for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS}
+            rec = cls(vx=float(a["vx"]), vy=float(a["vy"]), stats=json.loads(str(a["stats"])),
+                      meta=json.loads(str(a["meta"])), **kw)
+        except (TypeError, ValueError) as e:
+            raise GaitFileError(f"{path}: not a gait file: {' '.join(str(e).split())}") from e
         rec.validate(str(path))
+        for k in COEF_FIELDS + ("x0",):
+            if not np.issubdtype(np.asarray(getattr(rec, k)).dtype, np.floating):
+                raise GaitFileError(f"{path}: field {k!r} has dtype {getattr(rec, k).dtype}, expected floating point")
+            if not np.all(np.isfinite(getattr(rec, k))):
+                raise GaitFileError(f"{path}: field {k!r} holds non-finite values (NaN or inf), expected finite numbers")
+        if not (np.isfinite(rec.vx) and np.isfinite(rec.vy)):
+            raise GaitFileError(f"{path}: speed ({rec.vx}, {rec.vy}) is not finite")
         return rec
 
 
-def _open_npz(path: Path):
+def open_npz(path: Path):
+    """np.load of a .npz, or GaitFileError naming the file (missing, empty, truncated, not a zip)."""
     if not path.exists():
         raise GaitFileError(f"gait file not found: {path}")
+    if path.is_dir():
+        raise GaitFileError(f"{path}: is a folder, expected a gait or library file (.npz)")
     try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise GaitFileError(f"{path}: not a gait file: {e}") from e
+        z = np.load(path, allow_pickle=False)
+    except Exception as e:  # noqa: BLE001 (BadZipFile, EOFError, OSError, ValueError: all mean "not an .npz")
+        raise GaitFileError(f"{path}: not a readable .npz file ({type(e).__name__}: {' '.join(str(e).split()) or 'empty'})") from e
+    if not hasattr(z, "files"):  # a bare .npy
+        raise GaitFileError(f"{path}: a single NumPy array, expected a gait or library file (.npz)")
+    return z
+
+
+def _read_arrays(z, path: Path, keys=None) -> dict:
+    """All (or the named) arrays of an open .npz; a corrupted member (bad CRC, truncation) is a GaitFileError."""
+    out = {}
+    for k in (z.files if keys is None else keys):
+        try:
+            out[k] = z[k]
+        except Exception as e:  # noqa: BLE001 (zipfile.BadZipFile, zlib.error, ValueError, EOFError)
+            raise GaitFileError(f"{path}: array {k!r} is corrupted ({type(e).__name__}: {' '.join(str(e).split())})") from e
+    return out
 
 
 def atomic_savez(path: str | Path, arrays: dict) -> Path:
@@ -109,11 +138,15 @@ def atomic_savez(path: str | Path, arrays: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # no .part left behind (a full disk, a folder in the way, Ctrl-C)
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
@@ -151,22 +184,67 @@ def save_library(path: str | Path, vx_axis, vy_axis, records: dict, meta: dict) 
 
 
 def load_library_arrays(path: str | Path, model_hash: str | None = None) -> tuple[dict, dict]:
-    """(arrays, meta) of a library file; refuses another format version or another model."""
+    """(arrays, meta) of a library file; refuses another format version or another model, and a file
+    whose arrays do not fit its grid and degree (shape, dtype, finite solved gaits, axes)."""
     path = Path(path)
-    z = _open_npz(path)
-    try:
-        meta = json.loads(str(z["meta"]))
-    except (KeyError, json.JSONDecodeError) as e:
-        raise GaitFileError(f"{path}: not a gait library (no readable 'meta'): {e}") from e
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise GaitFileError(f"{path}: library format version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
-    if model_hash is not None and meta.get("model_hash") != model_hash:
-        raise GaitFileError(
-            f"{path}: library was built for model {str(meta.get('model_hash'))[:12]}..., "
-            f"but the loaded model is {model_hash[:12]}...: rebuild the library for this model")
-    need = COEF_FIELDS + ("x0", "solved", "vx_axis", "vy_axis")
-    missing = [k for k in need if k not in z.files]
-    if missing:
-        raise GaitFileError(f"{path}: missing arrays {missing}")
-    arrays = {k: z[k] for k in z.files if k != "meta"}
+    z = open_npz(path)
+    with z:
+        if "meta" not in z.files:
+            raise GaitFileError(f"{path}: not a gait library (no 'meta' array)")
+        try:
+            meta = json.loads(str(_read_arrays(z, path, ["meta"])["meta"]))
+        except json.JSONDecodeError as e:
+            raise GaitFileError(f"{path}: not a gait library (unreadable 'meta': {e})") from e
+        if not isinstance(meta, dict):
+            raise GaitFileError(f"{path}: not a gait library ('meta' is not a JSON object)")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise GaitFileError(f"{path}: library format version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
+        if model_hash is not None and meta.get("model_hash") != model_hash:
+            raise GaitFileError(
+                f"{path}: library was built for model {str(meta.get('model_hash'))[:12]}..., "
+                f"but the loaded model is {model_hash[:12]}...: rebuild the library for this model")
+        need = COEF_FIELDS + ("x0", "solved", "vx_axis", "vy_axis")
+        missing = [k for k in need if k not in z.files]
+        if missing:
+            raise GaitFileError(f"{path}: missing arrays {missing}")
+        arrays = _read_arrays(z, path, [k for k in z.files if k != "meta"])
+    check_library_arrays(arrays, meta, str(path))
     return arrays, meta
+
+
+def check_library_arrays(arrays: dict, meta: dict, where: str) -> None:
+    """GaitFileError naming `where` unless the arrays fit the grid axes and the degree: 1-D finite
+    increasing axes equal to meta's, `solved` a bool (n_vx, n_vy), every coefficient array of shape
+    (n_vx, n_vy) + COEF_SHAPES[k] in floating point, finite wherever the gait is solved."""
+    if meta.get("degree", DEGREE) != DEGREE:
+        raise GaitFileError(f"{where}: Bezier degree {meta.get('degree')!r}, expected {DEGREE}")
+    axes = {}
+    for name in ("vx_axis", "vy_axis"):
+        a = np.asarray(arrays[name])
+        if a.ndim != 1 or len(a) < 1 or not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+            raise GaitFileError(f"{where}: grid axis {name!r} is {a.tolist()!r}, expected a non-empty 1-D list of finite speeds")
+        if len(a) > 1 and not np.all(np.diff(a) > 0):
+            raise GaitFileError(f"{where}: grid axis {name!r} is {a.tolist()}, expected increasing speeds")
+        if name in meta and (len(meta[name]) != len(a) or not np.allclose(meta[name], a, atol=1e-9)):
+            raise GaitFileError(f"{where}: grid axis {name!r} is {a.tolist()} but the file's meta says {meta[name]}")
+        axes[name] = a
+    grid = (len(axes["vx_axis"]), len(axes["vy_axis"]))
+    solved = np.asarray(arrays["solved"])
+    if solved.shape != grid or solved.dtype != bool:
+        raise GaitFileError(f"{where}: array 'solved' has shape {solved.shape} and dtype {solved.dtype}, "
+                            f"expected bool of shape {grid} (the grid axes' lengths)")
+    for k, shp in list(COEF_SHAPES.items()) + [("x0", (2, 45))]:
+        a = np.asarray(arrays[k])
+        if a.shape != grid + shp:
+            raise GaitFileError(f"{where}: array {k!r} has shape {a.shape}, expected {grid + shp} "
+                                f"(grid {grid}, degree {DEGREE})")
+        if not np.issubdtype(a.dtype, np.floating):
+            raise GaitFileError(f"{where}: array {k!r} has dtype {a.dtype}, expected floating point")
+        bad = solved & ~np.isfinite(a).reshape(grid + (-1,)).all(axis=-1)
+        if bad.any():
+            i, j = (int(x[0]) for x in np.nonzero(bad))
+            raise GaitFileError(f"{where}: array {k!r} holds NaN or inf for the solved gait at (vx, vy) = "
+                                f"({axes['vx_axis'][i]:g}, {axes['vy_axis'][j]:g}), expected finite numbers")
+    for k, a in arrays.items():
+        if k.startswith("stat_") and np.asarray(a).shape != grid:
+            raise GaitFileError(f"{where}: array {k!r} has shape {np.asarray(a).shape}, expected {grid}")
