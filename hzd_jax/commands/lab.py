@@ -19,7 +19,10 @@ use_cpu_flags()
 
 
 def _cmd_sweep(args) -> int:
+    from . import _checks
     from ._output import emit
+
+    _checks.out_dir(args.out)
     from ..lab.config import load_config
     from ..lab.sweep import run_sweep
 

@@ -315,13 +315,16 @@ def default_config() -> SweepConfig:
 
 # ------------------------------------------------------------------ loading
 def _read(path: Path) -> dict:
-    text = path.read_text()
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: could not be read: {e}") from None
     suffix = path.suffix.lower()
     try:
         if suffix in (".yaml", ".yml"):
-            import yaml
+            from ..strict_yaml import load as load_yaml
 
-            data = yaml.safe_load(text)
+            data = load_yaml(text, str(path))  # a duplicated key is an error
         elif suffix == ".toml":
             import tomllib
 
@@ -334,8 +337,8 @@ def _read(path: Path) -> dict:
         raise
     except Exception as e:  # parser errors of any of the three formats
         raise ConfigError(f"{path}: could not be parsed: {' '.join(str(e).split())}") from e
-    if data is None:
-        data = {}
+    if data is None or (isinstance(data, dict) and not data and not text.strip()):
+        raise ConfigError(f"{path}: empty config file; expected a mapping of sweep settings (see configs/)")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
     return data

@@ -64,6 +64,11 @@ def render_rollout(run_dir: str | Path, which: str = "worst", width: int = 320, 
     import subprocess
     import sys
 
+    from .rundir import check_finished
+
+    check_finished(run_dir, "trajectories")  # before any backend is tried: their errors would hide this
+    if which not in WHICH:
+        raise ValueError(f"--which {which!r}: expected one of {list(WHICH)}")
     import mujoco.gl_context
 
     backend = mujoco.gl_context.GLContext.__module__.rsplit(".", 1)[-1]

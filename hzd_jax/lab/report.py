@@ -359,10 +359,10 @@ def _fmt(v) -> str:
 
 def make_report(run_dir: str | Path, render: bool = True) -> dict:
     """Write RUN_DIR/report/index.html (self-contained) and its PNGs; returns a summary."""
-    run_dir = Path(run_dir)
+    from .rundir import check_finished
+
+    run_dir = check_finished(run_dir)  # a half-written run: how far it got and that --resume finishes it
     res = table_path(run_dir / "results")
-    if not res.exists():
-        raise FileNotFoundError(f"{res}: no results (run `hzd sweep CONFIG --out {run_dir}` first)")
     t = read_table(res)
     cfg = json.loads((run_dir / "config.json").read_text())
     meta = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}

@@ -421,6 +421,9 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
         lib_path, lib_hash = library_of(cfg, check_model=True)  # before anything is written
     except ValueError as e:
         raise type(e)(f"{config_path}: {e}" if config_path else str(e)) from None
+    from .limits import check_size, record_library
+
+    check_size(cfg, config_path or "config")  # before samples() allocates a dict per rollout
     if run_dir.exists() and any(run_dir.iterdir()):
         if not resume:
             raise ValueError(f"run directory {run_dir} is not empty; pass --resume to continue it or choose another --out")
@@ -446,6 +449,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     atomic_write_json(run_dir / "manifest.json", {
         "n_rollouts": len(sample_list), "chunk_size": cfg.chunk_size,
         "chunks": [{"id": c.id, "group": c.group, "rollouts": list(c.rollouts)} for c in chunks]})
+    record_library(run_dir, lib_path, lib_hash)  # a resume after a kill compares against it
     groups: dict[str, _Group] = {}
     todo = [c for c in chunks if not _chunk_path(run_dir, c.id, "table").exists()]
     skipped = len(chunks) - len(todo)
