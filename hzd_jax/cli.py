@@ -63,7 +63,11 @@ def _cmd_model_info(args) -> int:
 def _cmd_model_build(args) -> int:
     from .model import build
 
+    from .commands import _checks
+
     urdf = Path(args.urdf)
+    if args.out:
+        _checks.out_dir(args.out)
     if not urdf.exists():
         print(f"hzd model build: URDF not found: {urdf}", file=sys.stderr)
         return 2
@@ -99,8 +103,15 @@ def _cmd_stand(args) -> int:
 
 
 # ----------------------------------------------------------------- parser
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line (`hzd walk: error: argument --vx: ...`), exit 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hzd", description="hzd_jax: compliant HZD walking for Cassie, gait library and robustness lab")
+    p = _Parser(prog="hzd", description="hzd_jax: compliant HZD walking for Cassie, gait library and robustness lab")
     sub = p.add_subparsers(dest="command", required=True)
 
     pm = sub.add_parser("model", help="the Cassie model").add_subparsers(dest="model_command", required=True)

@@ -72,8 +72,9 @@ def out_dir(path, name: str = "--out") -> Path:
 
 def speed_in_box(vx: float, vy: float, vx_axis, vy_axis, name: str = "--vx/--vy", tol: float = 1e-6) -> None:
     """InputError unless (vx, vy) is finite and inside the library's speed box [vx_axis] x [vy_axis]."""
-    vx = number(vx, name.split("/")[0] if "/" in name else name, what="a speed [m/s]")
-    vy = number(vy, name.split("/")[-1], what="a speed [m/s]")
+    if not (math.isfinite(float(vx)) and math.isfinite(float(vy))):
+        raise InputError(f"{name}: expected a finite commanded speed [m/s], got ({float(vx)}, {float(vy)})")
+    vx, vy = float(vx), float(vy)
     lo_x, hi_x, lo_y, hi_y = float(min(vx_axis)), float(max(vx_axis)), float(min(vy_axis)), float(max(vy_axis))
     if not (lo_x - tol <= vx <= hi_x + tol and lo_y - tol <= vy <= hi_y + tol):
         raise InputError(f"{name}: commanded speed ({vx:g}, {vy:g}) m/s is outside the gait library's box "

@@ -16,13 +16,21 @@ from __future__ import annotations
 import sys
 
 
+def _load_config(path):
+    """The build config; first a strict YAML check (empty file, duplicated key: errors)."""
+    from hzd_jax.gaitlib.config import load_config
+    from hzd_jax.strict_yaml import check_file
+
+    check_file(path)
+    return load_config(path)
+
+
 def _cmd_build(args) -> int:
     from ._output import emit
     from hzd_jax.gaitlib.build import build
-    from hzd_jax.gaitlib.config import load_config
     from hzd_jax.gaitlib.summary import format_summary
 
-    cfg = load_config(args.config)
+    cfg = _load_config(args.config)
     if args.workers is not None and args.workers < 0:
         raise ValueError(f"--workers: expected an integer >= 0, got {args.workers}")
     try:
@@ -38,11 +46,10 @@ def _cmd_build(args) -> int:
 
 def _cmd_polish(args) -> int:
     from ._output import emit
-    from hzd_jax.gaitlib.config import load_config
     from hzd_jax.gaitlib.polish import polish
     from hzd_jax.gaitlib.summary import format_summary
 
-    s = polish(load_config(args.config), tol=args.tol, max_rounds=args.max_rounds, tries=args.tries,
+    s = polish(_load_config(args.config), tol=args.tol, max_rounds=args.max_rounds, tries=args.tries,
                progress=lambda m: print(m, file=sys.stderr, flush=True))
     p = s["polish"]
     human = format_summary(s) + "\npolish: " + (", ".join(
@@ -55,9 +62,8 @@ def _cmd_polish(args) -> int:
 def _cmd_status(args) -> int:
     from ._output import emit
     from hzd_jax.gaitlib.build import progress_report
-    from hzd_jax.gaitlib.config import load_config
 
-    s = progress_report(load_config(args.config))
+    s = progress_report(_load_config(args.config))
     med = s["seconds"]["median"]
     human = (f"{s['build_dir']}: {s['solved']}/{s['count']} solved, {len(s['in_flight'])} in flight "
              f"{s['in_flight']}, {len(s['failed'])} failed {s['failed']}, {s['attempts']} attempts; solver seconds "
@@ -70,7 +76,9 @@ def _cmd_info(args) -> int:
     from ._output import emit
     from hzd_jax.gaitlib.summary import format_summary, library_file_summary
 
-    s = library_file_summary(args.library)
+    from hzd_jax.model import assets
+
+    s = library_file_summary(args.library, assets.file_hash())  # a library of another model: an error
     emit(s, args.json, format_summary(s))
     return 0
 
@@ -82,7 +90,9 @@ def _cmd_plot(args) -> int:
     _checks.out_dir(args.out)
     from hzd_jax.gaitlib.plots import plot_library
 
-    s = plot_library(args.library, args.out, domain=args.domain)
+    from hzd_jax.model import assets
+
+    s = plot_library(args.library, args.out, domain=args.domain, model_hash=assets.file_hash())
     emit(s, args.json, "wrote " + ", ".join(s["files"]))
     return 0
 
