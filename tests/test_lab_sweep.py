@@ -131,3 +131,28 @@ def test_one_factor_at_a_time_sweep_and_envelope(tmp_path):
     assert [v["survival"] for v in e["values"]] == [float(np.mean(t["survived"][:2])), float(np.mean(t["survived"][2:]))]
     assert "Robustness envelope" in (out / "report" / "index.html").read_text()
     assert any(p.endswith("envelope.png") for p in r["pngs"])
+
+
+def test_same_rows_whatever_the_chunk_size(run, tmp_path):
+    """Determinism across chunkings: the same config and seed with chunk_size 3 (two full chunks)
+    against 4 (one full, one padded) give the same sampled parameters, the same outcomes (survived,
+    cause, steps) and the same trajectories' rollouts; the float metrics agree to float32 rounding
+    (XLA's CPU code differs with the batch width: 3 against 4 moved vel_rmse by up to 1.3e-4 relative)."""
+    _, cfg, out, _, t = run
+    other = config.from_dict({**config.resolved(cfg), "chunk_size": 3})
+    d = tmp_path / "run3"
+    s = sweep.run_sweep(other, d, progress=False)
+    assert s["chunks"] == 2 and s["rollouts"] == 6
+    t3 = sweep.read_table(d / "results.parquet")
+    assert t3.keys() == t.keys()
+    assert list(t3["chunk"]) == [0, 0, 0, 1, 1, 1]
+    for k in t:
+        if k == "chunk":
+            continue
+        if k in sweep.PARAMS or t[k].dtype.kind not in "f":  # parameters, ids, outcomes: identical
+            np.testing.assert_array_equal(t3[k], t[k], err_msg=k)
+        else:
+            np.testing.assert_allclose(t3[k], t[k], rtol=1e-3, atol=1e-5, err_msg=k)
+    z4, z3 = np.load(out / "trajectories.npz"), np.load(d / "trajectories.npz")
+    for w in ("worst", "best"):
+        assert int(z3[f"{w}/rollout"]) == int(z4[f"{w}/rollout"])
