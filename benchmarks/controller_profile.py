@@ -87,8 +87,8 @@ def main(argv=None) -> dict:
     p1 = Params.default(nm)
     bt = lambda x: jax.tree_util.tree_map(lambda y: jnp.broadcast_to(y, (B,) + y.shape), x)  # noqa: E731
     params = bt(p1)
-    obs = Obs(q, v, jnp.full(B, 0.1, f32))
-    cs = jax.vmap(lambda p, o: ctl.init(p, o))(params, Obs(q, v, jnp.zeros(B, f32)))
+    obs = Obs(q, v, jnp.full(B, 0.1, f32), jnp.zeros((B, 2), f32))
+    cs = jax.vmap(lambda p, o: ctl.init(p, o))(params, Obs(q, v, jnp.zeros(B, f32), jnp.zeros((B, 2), f32)))
     res = {"benchmark": "controller_profile", "environment": environment(), "batch": B, "library": a.library, "parts": {}}
     parts = res["parts"]
 

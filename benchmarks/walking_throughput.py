@@ -3,8 +3,9 @@
     python3 -m benchmarks.walking_throughput [--gait GAIT] [--batches 1024 4096 16384] [--seconds 0.25] [--out FILE]
 
 A batch of robots starts from the gait's initial state with per-robot commands (vx U(-0.1, 0.1)
-around the gait's speed) and runs `hzd_jax.control.rollout.make_mjx_rollout` (controller every
-2nd physics step: step machine, outputs, QR inverse dynamics, PD, regulators); physics alone is
+around the gait's speed) and runs the rollout engine `hzd_jax.sim.engine.make_rollout` (controller every
+2nd physics step: step machine, outputs, QR inverse dynamics, PD, regulators; sensing, failure
+checks and running metrics as in a sweep); physics alone is
 lax.scan of mjx.step with the gait's first nominal torques held, on the same batch, in the same
 process. Robot-steps per second count physics steps (2 kHz). Compile time is apart from run time
 (lower().compile(), then block_until_ready). Runs from the repository root without casadi.
@@ -13,6 +14,7 @@ process. Robot-steps per second count physics steps (2 kHz). Compile time is apa
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -29,39 +31,39 @@ def measure(gait: str, batch: int, seconds: float) -> dict:
     import numpy as np
     from mujoco import mjx
 
-    from hzd_jax.control.controller import Obs, Params, WalkingController
-    from hzd_jax.control.gaits import load_gaits, nearest_x0
-    from hzd_jax.control.nominal import NominalModel
-    from hzd_jax.control.rollout import Schedule, make_mjx_rollout
+    from hzd_jax.control.lab_adapter import make_walking_spec
+    from hzd_jax.interface import CONTROL_DT
     from hzd_jax.model import assets
+    from hzd_jax.sim import engine as eng
 
     m = assets.load_model("flat")
-    lib, x0s = load_gaits(gait, assets.file_hash())
-    nominal = NominalModel.from_mjmodel(m)
-    ctl = WalkingController(nominal, lib.step_time)
+    sp = make_walking_spec(m, gait, model_hash=assets.file_hash())
+    lib = sp.controller.library
     v0 = np.array([lib.vx_axis[0], lib.vy_axis[0]])
+    q0, qd0 = sp.initial_state(v0)
     d = mujoco.MjData(m)
-    x0 = nearest_x0(lib, x0s, *v0)
-    d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
+    d.qpos[:], d.qvel[:] = q0, qd0
     mujoco.mj_forward(m, d)
     f32 = jnp.float32
     mx, dx = mjx.put_model(m), mjx.put_data(m, d)
     key = jax.random.PRNGKey(0)
     cmd = jnp.asarray(v0, f32) + jnp.stack([jax.random.uniform(key, (batch,), f32, -0.1, 0.1),  # U(-0.1, 0.1) m/s on vx
                                             jnp.zeros(batch, f32)], axis=1)
-    p1 = Params.default(nominal, command=v0)
-    params = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), p1).replace(command=cmd)
-    obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
-    cs = jax.vmap(lambda p: ctl.init(p, obs0, stance_right=False, v_last=jnp.asarray(v0, f32)))(params)
+    ids = eng.scene_ids(m)
+    n_steps = int(round(seconds / CONTROL_DT))
+    n_sub = int(round(CONTROL_DT / m.opt.timestep))
+    setup = eng.make_setup(m, ids, n_steps * CONTROL_DT, 1.0 / (n_steps * CONTROL_DT), record=False)
+    mass = float(m.body_mass[ids.robot_bodies].sum())
+    robot1 = eng.robot_inputs(sp.params, v0, mass)
+    robot = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), robot1)
+    robot = dataclasses.replace(robot, commands=cmd[:, None, :])
     dxb = jax.vmap(lambda _: dx)(jnp.arange(batch))
-    n_steps = int(round(seconds / ctl.control_dt))
-    n_sub = int(round(ctl.control_dt / m.opt.timestep))
-    sched = Schedule(jnp.zeros((batch, 1), f32), cmd[:, None, :])
-    run = jax.vmap(make_mjx_rollout(ctl, n_sub, n_steps, record_every=n_steps), in_axes=(None, 0, 0, 0, None, 0))
+    run = jax.vmap(eng.make_rollout(m, setup, sp.controller), in_axes=(None, 0, 0))
     t0 = time.perf_counter()
-    comp = jax.jit(run).lower(mx, dxb, params, cs, lib, sched).compile()
+    comp = jax.jit(run).lower(mx, dxb, robot).compile()
     t1 = time.perf_counter()
-    (dx_end, _, alive), _ = jax.block_until_ready(comp(mx, dxb, params, cs, lib, sched))
+    met, _ = jax.block_until_ready(comp(mx, dxb, robot))
+    alive = met.alive
     t2 = time.perf_counter()
     u0 = jnp.asarray(lib.coefs["u"][0, 0, 0, :, 0], f32)
 

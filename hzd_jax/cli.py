@@ -83,13 +83,14 @@ def _cmd_model_build(args) -> int:
 # ----------------------------------------------------------------- stand
 def stand(seconds: float = 2.0, engine: str = "mjx") -> dict:
     """Drop the standing robot from its keyframe and hold it (the `hzd stand` summary)."""
+    from .control.stand import stand as run_stand
+    from .lab.sweep import setup_jax
     from .model import assets
-    from .sim import stand as st
 
+    setup_jax()
     m = assets.load_model("flat")
-    r = st.stand_mjx(m, seconds) if engine == "mjx" else st.stand_mujoco(m, seconds)
-    s = r.summary()
-    s["steps_per_second"] = seconds / m.opt.timestep / r.wall_seconds
+    s = run_stand(m, seconds, engine)
+    s["steps_per_second"] = seconds / m.opt.timestep / s["wall_seconds"]
     return s
 
 

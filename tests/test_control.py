@@ -50,7 +50,7 @@ def setup(nominal, stand_y):
 
 
 def _obs(q, v, t, dtype=jnp.float32):
-    return Obs(jnp.asarray(q, dtype), jnp.asarray(v, dtype), jnp.asarray(t, dtype))
+    return Obs(jnp.asarray(q, dtype), jnp.asarray(v, dtype), jnp.asarray(t, dtype), jnp.zeros(2, dtype))
 
 
 def test_foot_placement_map(stand_y):
@@ -283,16 +283,15 @@ def test_realtime_step_matches_step_and_compiles_once(mj_model, nominal, setup):
 
 @pytest.mark.slow
 def test_lab_adapter_matches_controller(mj_model, nominal, setup):
-    """The lab-interface wrapper gives the controller's torques with the lab Obs's command."""
+    """The interface wrapper gives the controller's torques with the Obs's command."""
     from hzd_jax.control.lab_adapter import LabWalkingController
-    from hzd_jax.lab.controller import Obs as LabObs
 
     ctl, lib, step = setup
     lab = LabWalkingController(ctl, lib)
     q, v = random_states(mj_model, 1, seed=12, spread=0.1)[0]
     params = Params.default(nominal)
     cmd = jnp.asarray([0.3, -0.1], jnp.float32)
-    lobs = LabObs(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32), jnp.asarray(0.07, jnp.float32), cmd)
+    lobs = Obs(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32), jnp.asarray(0.07, jnp.float32), cmd)
     cs = lab.init(params, lobs)
     u_lab, _, linfo = jax.jit(lab.step)(params, cs, lobs)
     u, _, info = step(params.replace(command=cmd), cs, _obs(q, v, 0.07), lib)
@@ -305,7 +304,7 @@ def test_lab_adapter_matches_controller(mj_model, nominal, setup):
 def test_step_mode_recovers_a_known_return_map(lam):
     """step_mode on a synthetic second-order return map with known roots (plus a left/right alternation,
     an offset and small noise) returns the dominant root's modulus and period."""
-    from hzd_jax.control.metrics import step_mode
+    from hzd_jax.sim.metrics import step_mode
 
     if lam.imag:  # roots lam and its conjugate
         a, b = float(2 * lam.real), -float(abs(lam) ** 2)
@@ -328,7 +327,7 @@ def test_velocity_error_is_judged_after_each_command_change():
     a synthetic record walks at exactly the command except for a transient after a 0 -> 0.5 m/s change at 5 s."""
     from types import SimpleNamespace
 
-    from hzd_jax.control.metrics import SETTLE_TIME, summarize
+    from hzd_jax.sim.metrics import SETTLE_TIME, summarize
 
     dt, n = 0.001, 12000
     t = np.arange(n) * dt
@@ -341,8 +340,8 @@ def test_velocity_error_is_judged_after_each_command_change():
     qpos[1:, 0] = np.cumsum(v[:-1]) * dt
     impact = np.zeros(n, bool)
     impact[::400] = True  # a step every 0.4 s
-    rec = SimpleNamespace(t=t, command=cmd, alive=np.ones(n, bool), qpos=qpos, ctrl=np.zeros((n, 10)),
-                          info=SimpleNamespace(impact=impact, y=np.zeros((n, 9))))
+    rec = SimpleNamespace(command=cmd, alive=np.ones(n, bool), qpos=qpos, ctrl=np.zeros((n, 10)),
+                          impact=impact, tracking_error=np.zeros((n, 9)))
     s = summarize(rec, dt, n * dt)
     assert s["settle_time"] == SETTLE_TIME == 3.0
     assert s["velocity_error"] < 1e-9  # steps ending in (3, 5] s and in (8, 12) s
@@ -364,7 +363,7 @@ def test_step_velocity_of_the_planned_gaits_is_their_command():
     from types import SimpleNamespace
 
     from hzd_jax.control.gaits import load_gaits  # noqa: F401 (the library loader checks the model hash)
-    from hzd_jax.control.metrics import heading, step_velocities
+    from hzd_jax.sim.metrics import heading, step_velocities
     from hzd_jax.gaitlib.record import GaitRecord
 
     root = Path(__file__).resolve().parents[1] / "gaits" / "single"
@@ -380,8 +379,8 @@ def test_step_velocity_of_the_planned_gaits_is_their_command():
         qpos = np.concatenate(segs + [q[-1:]])
         impact = np.zeros(len(qpos), bool)
         impact[::len(segs[0])] = True
-        rec = SimpleNamespace(alive=np.ones(len(qpos), bool), qpos=qpos, t=np.arange(len(qpos)) * dt,
-                              command=np.tile([g.vx, g.vy], (len(qpos), 1)), info=SimpleNamespace(impact=impact))
+        rec = SimpleNamespace(alive=np.ones(len(qpos), bool), qpos=qpos,
+                              command=np.tile([g.vx, g.vy], (len(qpos), 1)), impact=impact)
         v = np.array([v for _, v, _ in step_velocities(rec, dt)])
         assert len(v) == 6
         np.testing.assert_allclose(v[1:], np.tile([g.vx, g.vy], (5, 1)), atol=0.003, err_msg=name)

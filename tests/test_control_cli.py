@@ -31,16 +31,15 @@ def test_walk_bad_inputs_are_one_clear_line(capsys, tmp_path):
     assert cli.main(["walk", "--seconds", "1", "--pd-coupling", "1.5"]) == 2
     err = capsys.readouterr().err
     assert "--pd-coupling" in err and "1.5" in err and "Traceback" not in err
-    from hzd_jax.control.rollout import load_schedule
+    from hzd_jax.commands.walk import load_schedule
 
     bad.write_text(json.dumps({"segments": [{"t": 0, "vx": 0.1, "vy": 0}, {"t": 0, "vx": 0.2, "vy": 0}]}))
     with pytest.raises(ValueError, match="must increase"):
         load_schedule(bad)
     good = tmp_path / "ok.json"
     good.write_text(json.dumps({"segments": [{"t": 0, "vx": 0.1, "vy": 0}, {"t": 5, "vx": 0.5, "vy": -0.3}]}))
-    s = load_schedule(good)
-    assert [float(x) for x in s.at(4.999)] == pytest.approx([0.1, 0.0])
-    assert [float(x) for x in s.at(5.0)] == pytest.approx([0.5, -0.3])
+    times, cmds = load_schedule(good)
+    assert times.tolist() == [0.0, 5.0] and cmds.tolist() == [[0.1, 0.0], [0.5, -0.3]]
 
 
 @pytest.mark.slow

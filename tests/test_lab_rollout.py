@@ -1,4 +1,5 @@
-"""The batched closed-loop rollout (MJX, float32) against the same loop stepped in MuJoCo C (float64),
+"""The rollout engine (MJX, float32) against the same loop written out by hand in MuJoCo C (float64) and
+against the engine's own MuJoCo C path,
 its running metrics against the recorded frames, NaN isolation between robots, and an analytic step count.
 
 One compiled rollout (4 robots x 0.5 s, every control step recorded) is shared by all tests here and
@@ -15,8 +16,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hzd_jax.lab import config, metrics, plant, rollout, sweep
-from hzd_jax.lab.controller import STEP_TIME
+from hzd_jax.interface import CAUSES, STEP_TIME
+from hzd_jax.lab import config, plant, sweep
+from hzd_jax.sim import engine, metrics
 from hzd_jax.model import spec
 
 DURATION = 0.5
@@ -137,7 +139,7 @@ def test_fall_time_and_cause_match_mujoco_c(runs):
     met, traj, q = out["B"]
     _, fail = c_closed_loop(g, robot, 3, q[3], round(DURATION * 1000))
     assert fail is not None
-    assert met["alive"][3] == np.False_ and rollout.CAUSES[met["cause"][3]] == "fall"
+    assert met["alive"][3] == np.False_ and CAUSES[met["cause"][3]] == "fall"
     assert met["fail_time"][3] == pytest.approx(fail, abs=0.01)
     assert met["n"][3] == round(met["fail_time"][3] * 1000) - 1
 
@@ -145,7 +147,7 @@ def test_fall_time_and_cause_match_mujoco_c(runs):
 def test_nan_robot_is_flagged_and_isolated(runs):
     _, _, mass, out = runs
     ma, mb = out["A"][0], out["B"][0]
-    assert rollout.CAUSES[ma["cause"][3]] == "nan" and ma["fail_time"][3] == pytest.approx(1e-3)
+    assert CAUSES[ma["cause"][3]] == "nan" and ma["fail_time"][3] == pytest.approx(1e-3)
     assert ma["n"][3] == 0
     cols = metrics.finalize(ma, DURATION, mass)
     assert cols["nan"][3] and not cols["survived"][3]
@@ -188,11 +190,33 @@ def test_step_count_of_a_drop(runs):
         for s in range(2):
             air = 0.0
             for k in range(1, len(c)):
-                if c[k, s] and not c[k - 1, s] and air >= rollout.MIN_AIR_TIME - 1e-9:
+                if c[k, s] and not c[k - 1, s] and air >= engine.MIN_AIR_TIME - 1e-9:
                     n += 1
                 air = 0.0 if c[k, s] else air + 1e-3
         assert met["steps"][i] == n
     assert met["steps"][2] >= 2 and met["steps"][0] == 0 and met["steps"][1] == 0
     first = np.argmax(traj["contact"][2].any(axis=1)) * 1e-3
-    assert rollout.MIN_AIR_TIME < first < np.sqrt(2 * DROP / 9.81)
+    assert engine.MIN_AIR_TIME < first < np.sqrt(2 * DROP / 9.81)
     assert met["slip"][2] < 0.05 and met["slip"][1] < 0.01  # [m]: the bounce slides a little; standing does not
+
+
+def test_engine_mujoco_path_matches_mjx(runs):
+    """The engine's MuJoCo C path (rollout_mujoco: C physics, the same jitted sensing / controller / push /
+    metrics code) reproduces the MJX rollout of lanes 0 and 1 (pushed, noisy, delayed, mismatched plants)."""
+    g, robot, mass, out = runs
+    met_j, traj_j, q = out["A"]
+    for lane in (0, 1):
+        m = g.m.__copy__()
+        for f, v in plant.randomize(g.m, "plane", [SAMPLES[lane]]).items():
+            getattr(m, f)[...] = v[0]
+        r = jax.tree_util.tree_map(lambda x: x[lane], robot)
+        met_c, traj_c = engine.rollout_mujoco(m, g.setup, g.ctl.controller, r, q[lane], np.zeros(m.nv))
+        assert bool(met_c.alive) and traj_c.qpos.shape == traj_j["qpos"][lane].shape
+        assert np.abs(traj_c.qpos[:, :3] - traj_j["qpos"][lane][:, :3]).max() < 3e-3
+        assert np.abs(traj_c.qpos[:, 7:] - traj_j["qpos"][lane][:, 7:]).max() < 3e-2
+        np.testing.assert_array_equal(traj_c.push, traj_j["push"][lane])  # the same push window
+        cols_c = metrics.finalize({k: np.asarray(v)[None] for k, v in dataclasses.asdict(met_c).items()},
+                                  DURATION, mass[lane:lane + 1])
+        cols_j = metrics.finalize({k: v[lane:lane + 1] for k, v in met_j.items()}, DURATION, mass[lane:lane + 1])
+        for k in ("vel_rmse", "tau_rms", "height_min", "energy"):
+            assert cols_c[k][0] == pytest.approx(cols_j[k][0], rel=0.05, abs=1e-3), k

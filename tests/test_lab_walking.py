@@ -49,25 +49,37 @@ def _walking(**kw) -> config.SweepConfig:
 
 
 # ------------------------------------------------------------------ config (no compilation)
-def test_defaults_are_the_controllers(mj_model):
-    """Every default of the config section equals hzd_jax.control.controller.Params.default."""
-    from hzd_jax.control.controller import Params
+def test_config_section_overrides_the_controllers_params(mj_model, tmp_path):
+    """The config section holds no defaults of its own: unset fields keep Params.default (the one source),
+    set fields, the preset and a parameter file override it, in that order."""
+    import json as json_
+
+    from hzd_jax.control.controller import PAPER_KD, Params
     from hzd_jax.control.nominal import NominalModel
     from hzd_jax.lab.controller import walking_params
 
     nominal = Params.default(NominalModel.from_mjmodel(mj_model))
+    assert all(getattr(config.WalkingControllerConfig(), f.name, None) is None
+               for f in dataclasses.fields(Params) if f.name != "command")
     ours = walking_params(config.WalkingControllerConfig(), nominal)
     for f in dataclasses.fields(Params):
         np.testing.assert_array_equal(np.asarray(getattr(ours, f.name)), np.asarray(getattr(nominal, f.name)), err_msg=f.name)
     kp = tuple(float(i) for i in range(1, 10))
-    c = config.WalkingControllerConfig(kp=kp, acc_ki=(0.5, 0.25), stance_foot_pd=True, foot_moment_cap=0.8,
-                                       command_ff=(1.0, 0.0), pd_coupling=1.0)
+    pfile = tmp_path / "p.json"
+    pfile.write_text(json_.dumps({"params": {"controller.kd[pelvis_roll]": 30.0, "fp_kd": [0.1, 0.3], "kp": [5] * 9}}))
+    c = config.WalkingControllerConfig(kp=kp, acc_ki=(0.5, 0.25), stance_foot_pd=1.0, foot_moment_cap=0.8,
+                                       pd_coupling=1.0, params_file=str(pfile))
     p = walking_params(c, nominal)
     assert float(p.foot_moment_cap) == pytest.approx(0.8) and float(p.pd_coupling) == 1.0
-    assert np.asarray(p.command_ff).tolist() == [1.0, 0.0]
-    np.testing.assert_array_equal(np.asarray(p.kp), kp)
-    np.testing.assert_array_equal(np.asarray(p.kd), np.asarray(nominal.kd))
+    np.testing.assert_array_equal(np.asarray(p.kp), kp)  # the config's field wins over the file
+    assert np.asarray(p.kd).tolist() == [30.0] + list(PAPER_KD[1:])  # the file's element
+    assert np.asarray(p.fp_kd).tolist() == pytest.approx([0.1, 0.3])
     assert np.asarray(p.acc_ki).tolist() == [0.5, 0.25] and float(p.stance_foot_pd) == 1.0
+    pfile.write_text(json_.dumps({"params": {"controller.kd[nose]": 1.0}}))
+    with pytest.raises(ConfigError, match=r"unknown element 'nose'"):
+        walking_params(c, nominal)
+    with pytest.raises(ConfigError, match=r"unknown preset 'fast'.*\['paper'\]"):
+        walking_params(config.WalkingControllerConfig(preset="fast"), nominal)
 
 
 @pytest.mark.parametrize("text, key, expected", [
@@ -78,7 +90,11 @@ def test_defaults_are_the_controllers(mj_model):
     ("controller: {kind: walking, acc_decay: 1.5}\n", "'controller.acc_decay'", "less than or equal to 1"),
     ("controller: {kind: walking, libary: x.npz}\n", "'controller.libary'", "unknown key; expected one of ['acc_decay'"),
     ("controller: {kind: walking, library: ''}\n", "'controller.library'", "at least 1 character"),
-    ("controller: {kind: walking, stance_foot_pd: maybe}\n", "'controller.stance_foot_pd'", "valid boolean"),
+    ("controller: {kind: walking, stance_foot_pd: maybe}\n", "'controller.stance_foot_pd'", "valid number"),
+    ("grid:\n  controller.kp[nose]: [1]\ncontroller: {kind: walking}\n", "'grid.controller.kp[nose]'", "unknown element 'nose'"),
+    ("grid:\n  controller.fp_kd[y]: [-1]\ncontroller: {kind: walking}\n", "'grid.controller.fp_kd[y][0]'", "in [0, 5]"),
+    ("fixed: {controller.kp: 3}\ncontroller: {kind: walking}\n", "'fixed.controller.kp'", "controller.kp[<element>]"),
+    ("grid:\n  controller.acc_decay[0]: [1]\ncontroller: {kind: walking}\n", "'grid.controller.acc_decay[0]'", "is a scalar"),
     ("controller: {kind: walking, foot_moment_cap: 1.5}\n", "'controller.foot_moment_cap'", "less than or equal to 1"),
     ("controller: {kind: walking, pd_coupling: -0.5}\n", "'controller.pd_coupling'", "greater than or equal to 0"),
     ("controller: {kind: stand, kp: [1, 1, 1, 1, -1]}\n", "'controller.kp[4]'", "greater than or equal to 0"),
@@ -287,7 +303,7 @@ def test_walking_library_change_refuses_resume(walk_run, tmp_path):
 def test_walking_results_independent_of_batch(walk_run):
     """The rows of the sweep equal the same robots run in other batch compositions (swapped lanes, and
     each robot next to a copy of itself): a robot's result depends on its own parameters only."""
-    from hzd_jax.lab import metrics as metrics_mod
+    from hzd_jax.sim import metrics as metrics_mod
 
     _, cfg, _, t, _ = walk_run
     g = sweep._Group(cfg, "plane")  # same shapes: the compiled rollout comes from the persistent cache

@@ -5,14 +5,17 @@
              [--pd-coupling C] [--plots DIR] [--out FILE] [--json]
 
 --library/--gait accept a library file or a single gait file (a 1 x 1 library).
-JSON keys: survived, seconds_walked, velocity_error (max of |step-averaged pelvis velocity -
-command| [m/s] over the steps that end more than 3 s after the start and after the last command
-change of a --schedule; velocity_error_unsettled: over all steps ending after 3 s), output_rms
-(per output), peak_torque (per motor, motor side [N m]), and more (see control/metrics.py).
+One robot on the rollout engine (hzd_jax.sim.engine), judged by the same failure rule and metrics
+as a sweep row (JSON keys row_*: hzd_jax.sim.metrics.finalize), plus: survived, seconds_walked,
+velocity_error (max of |step-averaged pelvis velocity - command| [m/s] over the steps that end more
+than 3 s after the start and after the last command change of a --schedule;
+velocity_error_unsettled: over all steps ending after 3 s), output_rms (per output), peak_torque
+(per motor, motor side [N m]), and more (hzd_jax.sim.metrics.summarize).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -42,33 +45,77 @@ def parse_gains(text: str | None, name: str):
     return check_gains(vals, name, repr(text))
 
 
+def load_schedule(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(times (K,) [s], commands (K, 2) [m/s]) of a JSON schedule {"segments": [{"t": s, "vx": m/s, "vy": m/s}, ...]}
+    (t increasing, first t = 0)."""
+    import json
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"schedule file not found: {path}")
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not JSON: {e}") from e
+    seg = doc.get("segments") if isinstance(doc, dict) else None
+    if not isinstance(seg, list) or not seg:
+        raise ValueError(f"{path}: key 'segments' must be a non-empty list of {{t, vx, vy}}")
+    ts, cs = [], []
+    for i, s in enumerate(seg):
+        for k in ("t", "vx", "vy"):
+            if not isinstance(s, dict) or isinstance(s.get(k), bool) or not isinstance(s.get(k), (int, float)) \
+                    or not np.isfinite(s[k]):
+                raise ValueError(f"{path}: segments[{i}].{k} must be a finite number")
+        ts.append(float(s["t"]))
+        cs.append((float(s["vx"]), float(s["vy"])))
+    if ts[0] != 0.0:
+        raise ValueError(f"{path}: segments[0].t must be 0, got {ts[0]}")
+    if any(b <= a for a, b in zip(ts, ts[1:])):
+        raise ValueError(f"{path}: segments[*].t must increase, got {ts}")
+    return np.asarray(ts), np.asarray(cs)
+
+
+@dataclasses.dataclass
+class WalkRecord:
+    """One robot's recorded rollout at every control step (NumPy, leading axis time): the engine's
+    Frame fields plus t [s] and the walking controller's Info as `info`."""
+
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    tau: np.ndarray
+    command: np.ndarray
+    tracking_error: np.ndarray
+    impact: np.ndarray
+    alive: np.ndarray
+    info: object
+
+
 def walk(vx: float, vy: float, seconds: float, library: str | None = None, schedule: str | None = None,
          engine: str = "mjx", start: str = "gait", terrain: str = "flat", kp=None, kd=None,
-         pd_coupling: float | None = None):
-    """Run one robot; returns (summary dict, Record of NumPy arrays, controller).
+         pd_coupling: float | None = None, params_file: str | None = None):
+    """One robot on the rollout engine; returns (summary dict, WalkRecord, WalkingController).
 
-    kp, kd: (9,) output PD gains of eq. 21 (spec.OUTPUT_NAMES order); None = the paper's.
-    pd_coupling: eq. 21's Jacobian (Params.pd_coupling: 0 decoupled, 1 the full stance-manifold one);
-    None = the default."""
-    from ..xla_flags import use_cpu_flags
-
-    use_cpu_flags()
+    The summary holds the same metrics as a sweep row (hzd_jax.sim.metrics.finalize: survived,
+    fail_time, cause, vel_rmse, ...) plus the step-averaged velocity error and per-output / per-motor
+    figures (hzd_jax.sim.metrics.summarize). Failure: the engine's FailureRule, as in `hzd sweep`.
+    kp, kd: (9,) output PD gains of eq. 21 (spec.OUTPUT_NAMES order); pd_coupling: eq. 21's Jacobian;
+    params_file: a parameter file (`hzd tune`'s best_params.json); None = the controller's defaults."""
     import jax
-    import jax.numpy as jnp
     import mujoco
 
-    jax.config.update("jax_cpu_enable_async_dispatch", False)
-    if not jax.config.jax_compilation_cache_dir:  # persistent compile cache (the controller takes ~1 min to compile)
-        jax.config.update("jax_compilation_cache_dir", str(Path(__file__).resolve().parents[2] / ".jax_cache"))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    from ..control.controller import Obs, Params, WalkingController
-    from ..control.gaits import clip_to_grid, load_gaits, nearest_x0
-    from ..control.metrics import summarize
-    from ..control.nominal import NominalModel
-    from ..control.rollout import Schedule, load_schedule, make_mjx_rollout, rollout_mujoco
+    from ..control.lab_adapter import make_walking_spec
     from ..gaitlib.library import default_library_path
+    from ..interface import CONTROL_DT
+    from ..lab.config import controller_schema
+    from ..lab.controller import apply_overrides, read_params_file
+    from ..lab.sweep import setup_jax
     from ..model import assets
+    from ..sim import engine as eng
+    from ..sim.metrics import finalize, frame_times, summarize
 
+    setup_jax()
     if engine not in ("mjx", "mujoco"):
         raise ValueError(f"--engine must be mjx or mujoco, got {engine!r}")
     if start not in ("gait", "stand"):
@@ -79,61 +126,64 @@ def walk(vx: float, vy: float, seconds: float, library: str | None = None, sched
         raise ValueError(f"--pd-coupling must be in [0, 1], got {pd_coupling}")
     path = Path(library) if library else default_library_path()
     m = assets.load_model(terrain)
-    lib, x0s = load_gaits(path, assets.file_hash())
-    sched = load_schedule(schedule) if schedule else Schedule.constant(vx, vy)
-    v0 = np.asarray(sched.commands[0], float)
-    nominal = NominalModel.from_mjmodel(assets.load_model("flat"))
-    ctl = WalkingController(nominal, lib.step_time)
-    params = Params.default(nominal, command=v0)
-    for name, g in (("kp", kp), ("kd", kd)):
-        if g is not None:
-            params = params.replace(**{name: jnp.asarray(check_gains(g, name), params.kp.dtype)})
-    if pd_coupling is not None:
-        params = params.replace(pd_coupling=jnp.asarray(pd_coupling, params.kp.dtype))
-
-    d = mujoco.MjData(m)
+    spec_ = make_walking_spec(assets.load_model("flat"), path, model_hash=assets.file_hash())
+    schema = controller_schema("walking")
+    params = spec_.params
+    if params_file:
+        params = apply_overrides(params, schema, read_params_file(params_file), str(params_file))
+    gains = {"kp": None if kp is None else check_gains(kp, "kp").tolist(),
+             "kd": None if kd is None else check_gains(kd, "kd").tolist(), "pd_coupling": pd_coupling}
+    params = apply_overrides(params, schema, gains, "--")
+    times, cmds = load_schedule(schedule) if schedule else (np.zeros(1), np.array([[vx, vy]], float))
+    v0 = cmds[0]
     if start == "gait":
-        x0 = nearest_x0(lib, x0s, *v0)
-        d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
-        v_last = clip_to_grid(lib, v0)
+        q0, qd0 = spec_.initial_state(v0)
     else:
+        d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
-        v_last = np.zeros(2)
-    mujoco.mj_forward(m, d)
-    f32 = jnp.float32
-    obs0 = Obs(jnp.asarray(d.qpos, f32), jnp.asarray(d.qvel, f32), jnp.zeros((), f32))
-    cs = ctl.init(params, obs0, stance_right=False, v_last=v_last)
-    n_steps = int(round(seconds / ctl.control_dt))
-    n_sub = int(round(ctl.control_dt / m.opt.timestep))
+        q0, qd0 = d.qpos.copy(), np.zeros(m.nv)
+    ids = eng.scene_ids(m)
+    setup = eng.make_setup(m, ids, seconds, 1.0 / CONTROL_DT, record_extra=True)
+    mass = float(m.body_mass[ids.robot_bodies].sum())
+    robot = eng.robot_inputs(params, cmds, mass, command_times=times)
+    ctl = spec_.controller
     t0 = time.perf_counter()
     if engine == "mujoco":
-        step = jax.jit(ctl.step)
-        step.lower(params, cs, obs0, lib).compile()
-        t1 = time.perf_counter()
-        rec = rollout_mujoco(ctl, m, d, params, cs, lib, sched, n_steps, step_fn=step)
+        t1 = t0
+        met, traj = eng.rollout_mujoco(m, setup, ctl, robot, q0, qd0)
     else:
         from mujoco import mjx
 
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = q0, qd0
+        mujoco.mj_forward(m, d)
         mx, dx = mjx.put_model(m), mjx.put_data(m, d)
-        run = jax.jit(make_mjx_rollout(ctl, n_sub, n_steps)).lower(mx, dx, params, cs, lib, sched).compile()
+        run = jax.jit(eng.make_rollout(m, setup, ctl)).lower(mx, dx, robot).compile()
         t1 = time.perf_counter()
-        _, rec = jax.block_until_ready(run(mx, dx, params, cs, lib, sched))
-        rec = jax.tree_util.tree_map(np.asarray, rec)
+        met, traj = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(run(mx, dx, robot)))
     t2 = time.perf_counter()
-    s = summarize(rec, ctl.control_dt, seconds)
-    s.update(engine=engine, start=start, library=str(path), terrain=terrain, command=v0.tolist(),
+    rec = WalkRecord(t=frame_times(traj, CONTROL_DT), qpos=traj.qpos, qvel=traj.qvel, ctrl=traj.ctrl, tau=traj.tau,
+                     command=traj.command, tracking_error=traj.tracking_error, impact=traj.impact,
+                     alive=traj.alive, info=traj.extra)
+    met1 = {k: np.asarray(v)[None] for k, v in dataclasses.asdict(met).items()}
+    row = {k: (v[0].item() if hasattr(v[0], "item") else v[0]) for k, v in finalize(met1, seconds, np.array([mass])).items()}
+    s = {f"row_{k}": v for k, v in row.items()}
+    s.update(summarize(rec, CONTROL_DT, seconds))
+    s.update(survived=bool(row["survived"]), cause=str(row["cause"]),
+             engine=engine, start=start, library=str(path), terrain=terrain, command=v0.tolist(),
              kp=np.asarray(params.kp).tolist(), kd=np.asarray(params.kd).tolist(),
              pd_coupling=float(params.pd_coupling),
              schedule=str(schedule) if schedule else None, compile_seconds=t1 - t0, wall_seconds=t2 - t1,
-             gait_grid={"vx": list(lib.vx_axis), "vy": list(lib.vy_axis)})
-    return s, rec, ctl
+             gait_grid={"vx": list(ctl.library.vx_axis), "vy": list(ctl.library.vy_axis)})
+    return s, rec, ctl.walking
 
 
 def _cmd_walk(args) -> int:
     from ..cli import emit
 
     s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start,
-                       kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"), pd_coupling=args.pd_coupling)
+                       kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"), pd_coupling=args.pd_coupling,
+                       params_file=args.params)
     if args.plots:
         from ..control.plots import walk_plots
 
@@ -169,6 +219,7 @@ def register(sub) -> None:
     a.add_argument("--pd-coupling", type=float, default=None,
                    help="eq. 21's Jacobian: 0 the decoupled form of the authors' released code (default), "
                         "1 the full stance-manifold Jacobian, between: the coupling entries scaled")
+    a.add_argument("--params", help="parameter file (JSON {\"params\": {name: value}}, e.g. hzd tune's best_params.json)")
     a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
     a.add_argument("--out", help="write the recorded rollout (.npz)")
     a.add_argument("--full-json", action="store_true", help="include per-step velocities in the JSON")

@@ -74,6 +74,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..interface import CONTROL_DT, Obs
 from ..model import spec
 from . import inverse_dynamics as idyn
 from .nominal import NominalModel, _cross, select
@@ -127,7 +128,6 @@ COMMAND_FF = (1.0, 0.0)
 # of the swing leg pitch (200) reached the swing foot motor (K_p 25) through the foot-pitch row, and the foot
 # landed tilted (ninth pass).
 PD_COUPLING = 0.0
-CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 
 
 def _pytree(cls):
@@ -143,18 +143,10 @@ def _pytree(cls):
     return cls
 
 
-@_pytree
-class Obs:
-    """What the controller measures.
-
-    qpos: (23,) generalized positions (spec.py layout) [m, quaternion, rad]
-    qvel: (22,) generalized velocities [m/s, rad/s] (base angular velocity in the body frame)
-    time: () [s]
-    """
-
-    qpos: jax.Array
-    qvel: jax.Array
-    time: jax.Array
+#: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
+ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
+                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
+                                            "command_rate", "command_ff")}}
 
 
 @_pytree
@@ -192,25 +184,25 @@ class Params:
         force (1.0: eq. 4 as printed); 0.0: off
     """
 
-    kp: jax.Array
-    kd: jax.Array
-    command: jax.Array
-    fp_kp: jax.Array
-    fp_kd: jax.Array
-    fp_limit: jax.Array
-    acc_kp: jax.Array
-    acc_kv: jax.Array
-    acc_ki: jax.Array
-    acc_decay: jax.Array
-    torque_limit: jax.Array
-    impact_height: jax.Array
-    impact_tau_min: jax.Array
-    tau_max: jax.Array
-    stance_foot_pd: jax.Array
-    pd_coupling: jax.Array
-    foot_moment_cap: jax.Array
-    command_rate: jax.Array
-    command_ff: jax.Array
+    kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
+    kd: jax.Array = dataclasses.field(metadata={"range": (0, 10000.0), "unit": "N m s per output unit"})
+    command: jax.Array = dataclasses.field(metadata={"axis": False})  # set from Obs.command
+    fp_kp: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
+    fp_kd: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
+    fp_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
+    acc_kp: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s^2"})
+    acc_kv: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
+    acc_ki: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s^2"})
+    acc_decay: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    torque_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1000), "unit": "N m"})
+    impact_height: jax.Array = dataclasses.field(metadata={"range": (-0.1, 0.2), "unit": "m"})
+    impact_tau_min: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    tau_max: jax.Array = dataclasses.field(metadata={"range": (0.01, 3), "unit": "-"})
+    stance_foot_pd: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    pd_coupling: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    foot_moment_cap: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    command_rate: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "m/s^2"})
+    command_ff: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "-"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -221,6 +213,11 @@ class Params:
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
                    command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF))
+
+
+#: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
+#: paper's printed gains with this controller's own choices where the paper gives none (the default).
+PRESETS: dict[str, dict[str, object]] = {"paper": {}}
 
 
 @_pytree
@@ -471,5 +468,5 @@ def foot_placement(yd, delta):
     return yd.at[4].set(L2).at[5].set(lp2).at[6].set(lr2)
 
 
-__all__ = ["WalkingController", "Params", "Obs", "CtrlState", "Info", "foot_placement",
+__all__ = ["WalkingController", "Params", "PRESETS", "ELEMENT_NAMES", "Obs", "CtrlState", "Info", "foot_placement",
            "PAPER_KP", "PAPER_KD", "CONTROL_DT"]

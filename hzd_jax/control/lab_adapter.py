@@ -1,12 +1,13 @@
-"""The walking controller behind the lab's controller interface (hzd_jax/lab/controller.py).
+"""The walking controller behind the controller interface (hzd_jax/interface.py).
 
     spec = make_walking_spec(m, library_path)      # a lab ControllerSpec
     state = spec.controller.init(spec.params, obs)
     ctrl, state, info = spec.controller.step(spec.params, state, obs)
 
-The lab's Obs carries the joystick command; here it becomes Params.command. The gait
+Obs carries the joystick command; here it becomes Params.command. The gait
 library is bound into the controller (constants under jit, not batched with params).
-ControlInfo.tracking_error is y = y^a - y^d (9,), ControlInfo.phase is tau.
+ControlInfo.tracking_error is y = y^a - y^d (9,), ControlInfo.phase is tau, ControlInfo.extra the
+controller's Info (recorded by `hzd walk` for its plots).
 
 A rollout starts on the left stance leg at tau = 0 from the initial state of the library
 gait nearest to the first command (`spec.initial_state(command)`, the gait file's x0),
@@ -19,8 +20,9 @@ import dataclasses
 
 import jax.numpy as jnp
 
+from ..interface import ControlInfo, ControllerSpec
 from ..model import spec as mspec
-from .controller import Obs, Params, WalkingController
+from .controller import ELEMENT_NAMES, Params, WalkingController
 from .gaits import clip_to_grid, load_gaits
 from .nominal import NominalModel
 
@@ -35,24 +37,17 @@ class LabWalkingController:
 
     def init(self, params: Params, obs):
         v_last = clip_to_grid(self.library, jnp.asarray(obs.command, params.kp.dtype))  # as `hzd walk --start gait`
-        return self.walking.init(params, Obs(obs.qpos, obs.qvel, obs.time), v_last=v_last)
+        return self.walking.init(params, obs, v_last=v_last)
 
     def step(self, params: Params, state, obs):
-        from ..lab.controller import ControlInfo
-
         p = params.replace(command=jnp.asarray(obs.command, params.kp.dtype))
-        ctrl, state, info = self.walking.step(p, state, Obs(obs.qpos, obs.qvel, obs.time), self.library)
-        return ctrl, state, ControlInfo(tracking_error=info.y, phase=jnp.clip(info.tau, 0.0, 1.0))
-
-
-def _scale(params: Params, kp_scale, kd_scale) -> Params:
-    return params.replace(kp=params.kp * kp_scale, kd=params.kd * kd_scale)
+        ctrl, state, info = self.walking.step(p, state, obs, self.library)
+        return ctrl, state, ControlInfo(tracking_error=info.y, phase=jnp.clip(info.tau, 0.0, 1.0),
+                                        impact=info.impact, extra=info)
 
 
 def make_walking_spec(m, library_path, model_hash: str | None = None, dtype=jnp.float32):
-    """A lab ControllerSpec of the Sec. IV controller for nominal model m (mujoco.MjModel)."""
-    from ..lab.controller import ControllerSpec
-
+    """A ControllerSpec of the Sec. IV controller for nominal model m (mujoco.MjModel) and a library file."""
     import hashlib
     from pathlib import Path
 
@@ -76,9 +71,9 @@ def make_walking_spec(m, library_path, model_hash: str | None = None, dtype=jnp.
         q[3:7] /= np.linalg.norm(q[3:7])
         return q, np.array(x0[nq:], float)
 
-    return ControllerSpec(controller=ctl, params=Params.default(nm, dtype=dtype), scale_gains=_scale,
-                          library_hash=digest, name="walking", initial_state=initial_state,
-                          library_path=str(library_path))
+    return ControllerSpec(controller=ctl, params=Params.default(nm, dtype=dtype), library_hash=digest,
+                          name="walking", initial_state=initial_state, library_path=str(library_path),
+                          element_names=ELEMENT_NAMES)
 
 
 __all__ = ["LabWalkingController", "make_walking_spec"]

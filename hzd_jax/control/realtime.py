@@ -38,13 +38,13 @@ class RealtimeStep:
         self.lib = lib
         dt = params.kp.dtype
         tree = controller.nominal.tree
-        zero = Obs(jnp.zeros(tree.nq, dt), jnp.zeros(tree.nv, dt), jnp.zeros((), dt))
+        zero = Obs(jnp.zeros(tree.nq, dt), jnp.zeros(tree.nv, dt), jnp.zeros((), dt), params.command)
         _, self._unravel = ravel_pytree(controller.init(params, zero))
         self._dtype = dt
 
         def step(flat, qpos, qvel, time, command):
             p = params.replace(command=command)
-            ctrl, cs, _ = controller.step(p, self._unravel(flat), Obs(qpos, qvel, time), lib)
+            ctrl, cs, _ = controller.step(p, self._unravel(flat), Obs(qpos, qvel, time, command), lib)
             return ctrl, ravel_pytree(cs)[0]
 
         self._step = jax.jit(step)
@@ -53,7 +53,7 @@ class RealtimeStep:
         """Flat state of `controller.init` at this measurement (command: the first step's; default params')."""
         dt = self._dtype
         p = self.params if command is None else self.params.replace(command=jnp.asarray(command, dt))
-        obs = Obs(jnp.asarray(qpos, dt), jnp.asarray(qvel, dt), jnp.asarray(time, dt))
+        obs = Obs(jnp.asarray(qpos, dt), jnp.asarray(qvel, dt), jnp.asarray(time, dt), p.command)
         return ravel_pytree(self.controller.init(p, obs, stance_right=stance_right, v_last=v_last))[0]
 
     def __call__(self, state, qpos, qvel, time, command):

@@ -27,6 +27,8 @@ from typing import Annotated, Any, Literal, Union
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..interface import FailureRule
+
 
 class ConfigError(ValueError):
     """A config file is malformed; the message names the file, the key and what was expected."""
@@ -116,6 +118,43 @@ PARAMS: dict[str, ParamSpec] = {
 }
 
 
+def controller_schema(kind: str):
+    """The AxisSchema (hzd_jax.lab.axes) of a controller kind's params: which `controller.*` axes exist."""
+    from .axes import axis_schema
+
+    if kind == "walking":
+        from ..control.controller import ELEMENT_NAMES, Params
+
+        return axis_schema(Params, ELEMENT_NAMES)
+    if kind == "stand":
+        from ..control.stand import StandParams
+        from ..model import spec
+
+        names = {"kp": spec.ACTUATOR_NAMES, "kd": spec.ACTUATOR_NAMES, "u_ff": spec.ACTUATOR_NAMES}
+        return axis_schema(StandParams, names, {"q_ref": spec.NQ})
+    if kind == "python":
+        return None
+    raise KeyError(kind)
+
+
+def param_spec(name: str, controller_kind: str = "walking") -> ParamSpec:
+    """The ParamSpec of a sweep parameter: one of PARAMS, or a controller axis `controller.<field>[<el>]`
+    of the given controller kind (default None: the controller's own value). KeyError for an unknown
+    name, ValueError (hzd_jax.lab.axes.AxisError) for a malformed controller axis."""
+    if name in PARAMS:
+        return PARAMS[name]
+    if not name.startswith("controller."):
+        raise KeyError(name)
+    schema = controller_schema(controller_kind)
+    if schema is None:  # a Python controller: its own params check names and ranges at run time
+        from .axes import check_name
+
+        check_name(name)
+        return ParamSpec(None, unit="-", doc="controller parameter")
+    a = schema.spec(name)
+    return ParamSpec(None, a.low, a.high, unit=a.unit, doc=f"controller parameter {a.field}")
+
+
 # ------------------------------------------------------------------ typed sections
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
@@ -135,70 +174,64 @@ class StandControllerConfig(_Strict):
               Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] | None = None
 
 
-_NonNeg = Annotated[float, Field(ge=0)]
-_Pair = Annotated[tuple[_NonNeg, ...], Field(min_length=2, max_length=2)]
-_Outputs = Annotated[tuple[_NonNeg, ...], Field(min_length=9, max_length=9)]
-
 #: Where a relative `controller.library` path is resolved: the repository (package) root.
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: The default gait library of the walking controller (relative to REPO_ROOT).
 DEFAULT_LIBRARY = "gaits/cassie_library.npz"
 
 
-class WalkingControllerConfig(_Strict):
+class _WalkingBase(_Strict):
     """The walking controller of the paper's Sec. IV (hzd_jax.control.controller.WalkingController).
-
-    Defaults are those of `hzd_jax.control.controller.Params.default` (tests/test_lab_walking.py checks).
 
     library: gait library .npz (`hzd gaits build`) or a single gait .npz (then a 1 x 1 library); a
         relative path is relative to the repository / package root (not the working directory);
         `hzd sweep --library PATH` overrides it. Its sha256 is stored with every result.
-    kp, kd: (9,) output PD gains of eq. 21 in hzd_jax.model.spec.OUTPUT_NAMES order, joint side
-        [N m per output unit], [N m s per output unit]; None = the paper's (PAPER_KP, PAPER_KD).
-        The sweep's gains.kp_scale / gains.kd_scale axes scale these.
-    fp_kp, fp_kd: (x, y) foot-placement gains K~p, K~d [s]; fp_limit: (x, y) bound on |Delta| [m].
-    acc_kp [1/s^2], acc_kv [1/s], acc_ki [1/s^2]: (x, y) floating-base acceleration regulator (Sec. IV-B);
-        acc_decay: decay of its integral per control step [-].
-    impact_height: swing-foot height above the stance foot that counts as touch-down [m];
-    impact_tau_min: earliest phase of a touch-down [-]; tau_max: phase at which a step ends anyway [-].
-    stance_foot_pd: the PD also drives the stance foot motor (default: passive stance foot); no effect
-        with pd_coupling 0, whose Jacobian has no stance foot entry.
-    pd_coupling: which dy/dq_m eq. 21 inverts: 0 the decoupled form of the authors' released code
-        (default), 1 the full stance-manifold Jacobian, between: the coupling entries scaled.
-    foot_moment_cap: the stance foot torque is bounded by this fraction of the foot-moment limit of
-        eq. 4, (l/2) lambda_z (1 = as printed, 0 = no bound).
-    command_rate: (x, y) slew-rate limit of the commanded velocity the controller uses [m/s^2] (0 = off).
-    command_ff: (x, y) feed-forward of that filtered command's rate into the base acceleration target [-]
-        (0 = off; ours, not the paper's; affects only a changing command).
+    preset: named parameter set (hzd_jax.control.controller.PRESETS; 'paper': the paper's gains).
+    params_file: a parameter file (JSON {"params": {name: value}}, e.g. `hzd tune`'s best_params.json)
+        applied on top of the preset; a relative path is relative to the working directory.
+    Every field of hzd_jax.control.controller.Params (kp, kd, fp_kp, ..., see its docstring for shapes
+    and units) may be given here to override the preset for the whole sweep; unset (None) = the
+    controller's own value. Sweep axes `controller.<field>[<element>]` vary them per rollout.
     """
 
     kind: Literal["walking"] = "walking"
     library: str = Field(DEFAULT_LIBRARY, min_length=1)
-    kp: _Outputs | None = None
-    kd: _Outputs | None = None
-    fp_kp: _Pair = (0.10, 0.10)  # = hzd_jax.control.controller.FP_KP (test_lab_walking checks)
-    fp_kd: _Pair = (0.15, 0.20)
-    fp_limit: _Pair = (0.3, 0.3)
-    acc_kp: _Pair = (1.25, 1.90)
-    acc_kv: _Pair = (0.80, 0.60)
-    acc_ki: _Pair = (1.90, 0.0)
-    acc_decay: float = Field(0.9995, ge=0, le=1)
-    impact_height: float = Field(0.0, ge=-0.1, le=0.2)  # = controller.IMPACT_HEIGHT
-    impact_tau_min: float = Field(0.5, ge=0, le=1)
-    tau_max: float = Field(1.0, gt=0, le=3)
-    stance_foot_pd: bool = False
-    pd_coupling: float = Field(0.0, ge=0, le=1)  # = controller.PD_COUPLING
-    foot_moment_cap: float = Field(0.7, ge=0, le=1)  # = controller.FOOT_MOMENT_CAP
-    command_rate: _Pair = (0.25, 0.125)  # = controller.COMMAND_RATE
-    command_ff: _Pair = (1.0, 0.0)  # = controller.COMMAND_FF
+    preset: str = "paper"
+    params_file: str | None = None
+
+
+def _walking_config_class():
+    """WalkingControllerConfig: _WalkingBase plus one optional field per Params axis field (range from its metadata)."""
+    from ..control.controller import ELEMENT_NAMES, Params
+    from .axes import axis_schema
+
+    schema = axis_schema(Params, ELEMENT_NAMES)
+    extra = {}
+    for name, (lo, hi, _unit) in schema.fields.items():
+        num = Annotated[float, Field(ge=lo, le=hi)]
+        n = schema.length(name)
+        typ = num if n is None else Annotated[tuple[num, ...], Field(min_length=n, max_length=n)]
+        extra[name] = (typ | None, None)
+    return pydantic.create_model("WalkingControllerConfig", __base__=_WalkingBase, __module__=__name__, **extra)
+
+
+WalkingControllerConfig = _walking_config_class()
+
+
+class PythonControllerConfig(_Strict):
+    """A controller given to `run_sweep(..., controller=ControllerSpec)` from Python: its `controller.*`
+    axes are checked against its own params (names, ranges) when the sweep starts."""
+
+    kind: Literal["python"] = "python"
 
 
 #: The controller union (discriminated by `kind`).
-ControllerConfig = Annotated[Union[StandControllerConfig, WalkingControllerConfig], Field(discriminator="kind")]
+ControllerConfig = Annotated[Union[StandControllerConfig, WalkingControllerConfig, PythonControllerConfig],
+                             Field(discriminator="kind")]
 
 
 class FailureConfig(_Strict):
-    """When a rollout counts as failed.
+    """When a rollout counts as failed (defaults: hzd_jax.interface.FailureRule, shared by every command).
 
     min_height: pelvis height above the lowest foot contact point [m] below which it has fallen.
     max_tilt_deg: pelvis tilt (angle of its z axis from vertical) above which it has fallen [deg].
@@ -206,10 +239,13 @@ class FailureConfig(_Strict):
     max_speed: any |qvel| above this counts as an exploding (NaN-class) rollout [rad/s or m/s].
     """
 
-    min_height: float = Field(0.55, gt=0, le=1.2)
-    max_tilt_deg: float = Field(60.0, gt=0, le=180)
-    joint_limit_margin: float = Field(0.05, ge=0, le=1.0)
-    max_speed: float = Field(200.0, gt=0)
+    min_height: float = Field(FailureRule.min_height, gt=0, le=1.2)
+    max_tilt_deg: float = Field(FailureRule.max_tilt_deg, gt=0, le=180)
+    joint_limit_margin: float = Field(FailureRule.joint_limit_margin, ge=0, le=1.0)
+    max_speed: float = Field(FailureRule.max_speed, gt=0)
+
+    def rule(self) -> FailureRule:
+        return FailureRule(**self.model_dump())
 
 
 class UniformDist(_Strict):
@@ -296,6 +332,14 @@ class SweepConfig(_Strict):
     random: RandomConfig | None = None
     joystick: JoystickConfig | None = None
 
+    def __init__(self, **data):
+        """Constructed in Python: validated like a file (one-line ConfigError naming 'SweepConfig' and the key)."""
+        try:
+            super().__init__(**data)
+        except pydantic.ValidationError as e:
+            raise _config_error(e, data, "SweepConfig") from None
+        _semantic_checks(self, "SweepConfig")
+
     def n_cases(self) -> int:
         """One-factor-at-a-time cases: the nominal one plus one per factor value (1 without factors)."""
         return 1 + sum(len(v) for v in self.factors.values())
@@ -361,22 +405,28 @@ def _semantic_checks(cfg: SweepConfig, where: str) -> None:
     for section, entries in sections:
         for name in entries:
             key = f"{section}.{name}"
-            if name not in PARAMS:
-                raise ConfigError(f"{where}: key '{key}': unknown parameter; expected one of {sorted(PARAMS)}")
+            try:
+                param_spec(name, cfg.controller.kind)
+            except KeyError:
+                raise ConfigError(f"{where}: key '{key}': unknown parameter; expected one of {sorted(PARAMS)} "
+                                  "or controller.<field>[<element>]") from None
+            except ValueError as e:
+                raise ConfigError(f"{where}: key '{key}': {e}") from None
             if name in seen:
                 raise ConfigError(f"{where}: key '{key}': parameter also set in '{seen[name]}'; set it in one place only")
             seen[name] = key
+    spec_of = lambda name: param_spec(name, cfg.controller.kind)  # noqa: E731
     for name, v in cfg.fixed.items():
-        PARAMS[name].check(v, f"{where}: key 'fixed.{name}'")
+        spec_of(name).check(v, f"{where}: key 'fixed.{name}'")
     for section, entries in (("grid", cfg.grid), ("factors", cfg.factors)):
         for name, vs in entries.items():
             if len(vs) == 0:
                 raise ConfigError(f"{where}: key '{section}.{name}': expected a non-empty list of values")
             for i, v in enumerate(vs):
-                PARAMS[name].check(v, f"{where}: key '{section}.{name}[{i}]'")
+                spec_of(name).check(v, f"{where}: key '{section}.{name}[{i}]'")
     if cfg.random:
         for name, d in cfg.random.axes.items():
-            spec, key = PARAMS[name], f"random.axes.{name}"
+            spec, key = spec_of(name), f"random.axes.{name}"
             at = lambda sub: f"{where}: key '{key}{sub}'"  # noqa: E731
             if spec.choices and d.dist != "choice":
                 raise ConfigError(f"{at('')}: categorical parameter; expected dist 'choice', got {d.dist!r}")
@@ -426,6 +476,14 @@ def from_dict(data: dict, where: str = "<config>") -> SweepConfig:
     try:
         cfg = SweepConfig.model_validate(data)
     except pydantic.ValidationError as e:
+        raise _config_error(e, data, where) from None
+    _semantic_checks(cfg, where)
+    return cfg
+
+
+def _config_error(e: "pydantic.ValidationError", data: dict, where: str) -> ConfigError:
+    """The one-line ConfigError of a pydantic validation error of `data`."""
+    if True:
         err = e.errors()[0]
         more = f" (and {e.error_count() - 1} more problems)" if e.error_count() > 1 else ""
         where_loc = _untagged(err["loc"], data)
@@ -439,9 +497,7 @@ def from_dict(data: dict, where: str = "<config>") -> SweepConfig:
                 msg += f"; expected one of {sorted(model.model_fields)}"
         got = err.get("input")
         got_s = "" if err["type"] == "missing" else f", got {got!r}"
-        raise ConfigError(f"{where}: key '{loc}': {msg}{got_s}{more}") from None
-    _semantic_checks(cfg, where)
-    return cfg
+        return ConfigError(f"{where}: key '{loc}': {msg}{got_s}{more}")
 
 
 def _untagged(loc: tuple, data: dict) -> tuple:
@@ -482,7 +538,7 @@ def _model_at(loc: tuple, data: dict):
 
 
 def _controller_classes():
-    return [StandControllerConfig, WalkingControllerConfig]
+    return [StandControllerConfig, WalkingControllerConfig, PythonControllerConfig]
 
 
 def load_config(path: str | Path) -> SweepConfig:

@@ -17,11 +17,10 @@ actuator_acc0), per robot, in MuJoCo C.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from ..model import assets, spec
+from ..sim.engine import SceneIds, scene_ids  # noqa: F401 (re-exported for the lab)
 
 GROUPS = {"flat": "plane", "slope": "plane", "step": "step", "rough": "rough"}
 
@@ -61,45 +60,6 @@ def scene_model(group: str):
         assets.set_friction(m, 1.0)
         return m
     raise ValueError(f"unknown scene structure {group!r}; expected one of {sorted(set(GROUPS.values()))}")
-
-
-@dataclasses.dataclass(frozen=True)
-class SceneIds:
-    """Indices resolved once per scene (static).
-
-    robot_bodies: (nb,) body ids of the robot. spring_joints: (4,) joint ids of the springs.
-    colliding: (ng,) geom ids that collide. floor: floor geom id. step: step-box geom id or -1.
-    pelvis: body id. foot_geoms: (2, 2) geom ids of (toe, heel) per side (left, right).
-    sole_sites: (2,) site ids of the soles; toe_heel_sites: (4,) left toe, heel, right toe, heel.
-    leg_qpos: (16,) qpos indices of the leg joints; leg_jnt: (16,) their joint ids.
-    """
-
-    robot_bodies: np.ndarray
-    spring_joints: np.ndarray
-    colliding: np.ndarray
-    floor: int
-    step: int
-    pelvis: int
-    foot_geoms: np.ndarray
-    sole_sites: np.ndarray
-    toe_heel_sites: np.ndarray
-    leg_qpos: np.ndarray
-    leg_jnt: np.ndarray
-
-
-def scene_ids(m) -> SceneIds:
-    import mujoco
-
-    bodies = np.array([b for b in range(1, m.nbody)])
-    springs = np.array([m.joint(f"{s}_{j}").id for s in spec.SIDES for j in spec.SPRING_JOINTS])
-    colliding = np.nonzero((m.geom_contype | m.geom_conaffinity) > 0)[0]
-    step = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "step")
-    feet = np.array([[m.geom(f"{s}_{k}").id for k in ("toe", "heel")] for s in spec.SIDES])
-    soles = np.array([m.site(f"{s}_sole").id for s in spec.SIDES])
-    th = np.array([m.site(f"{s}_{k}").id for s in spec.SIDES for k in ("toe", "heel")])
-    leg_jnt = np.array([m.joint(n).id for n in spec.JOINT_NAMES])
-    return SceneIds(bodies, springs, colliding, int(m.geom("floor").id), int(step), int(m.body("pelvis").id),
-                    feet, soles, th, np.asarray(m.jnt_qposadr[leg_jnt]), leg_jnt)
 
 
 def ground_height(kind: str, x: np.ndarray, y: np.ndarray, p: dict) -> np.ndarray:
@@ -207,3 +167,31 @@ def initial_qpos(m_nominal, samples: list[dict], qpos: np.ndarray | None = None)
         g = ground_height(p["terrain.kind"], pts[i][:, 0], pts[i][:, 1], p)
         out[i, 2] += max(float(g.max()), 0.0)
     return out
+
+
+def merge_randomized(mx, in_axes, randomize, rollout_ids, seed: int):
+    """(mx, in_axes) with a user's brax-style randomizer applied: `randomize(model, keys)` gets the
+    unbatched nominal mjx.Model of the scene and one PRNG key per robot ((n, 2), derived from the sweep's
+    noise seed and the rollout ids, so independent of chunking) and returns (batched model, in_axes).
+    The fields it batches take its values; the config's plant axes set the others."""
+    import jax
+    import jax.numpy as jnp
+
+    nominal = jax.tree_util.tree_map(lambda a, ax: a if ax is None else a[0], mx, in_axes,
+                                     is_leaf=lambda x: x is None)
+    base = jax.random.fold_in(jax.random.PRNGKey(seed), 0x5EED)
+    keys = jax.vmap(lambda r: jax.random.fold_in(base, r))(jnp.asarray(rollout_ids, jnp.uint32))
+    mu, au = randomize(nominal, keys)
+    leaves, tree = jax.tree_util.tree_flatten(mx)
+    axes = tree.flatten_up_to(in_axes)
+    uleaves = tree.flatten_up_to(mu)
+    uaxes = tree.flatten_up_to(au)
+    out_l, out_a = [], []
+    for lv, ax, ul, ua in zip(leaves, axes, uleaves, uaxes):
+        if ua is None:
+            out_l.append(lv)
+            out_a.append(ax)
+        else:
+            out_l.append(ul)
+            out_a.append(0)
+    return jax.tree_util.tree_unflatten(tree, out_l), jax.tree_util.tree_unflatten(tree, out_a)

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import MAX_DELAY, PARAMS, SweepConfig, resolved
+from .config import MAX_DELAY, PARAMS, SweepConfig, param_spec, resolved
 from .plant import GROUPS
 
 #: Candidates kept per chunk for the median choice.
@@ -79,13 +79,13 @@ def samples(cfg: SweepConfig) -> list[dict]:
     one-factor-at-a-time case, random draw minor). With factors, each dict also has 'factor'."""
     base = {k: s.default for k, s in PARAMS.items()}
     for k, v in cfg.fixed.items():
-        base[k] = PARAMS[k].check(v, f"fixed.{k}")
+        base[k] = param_spec(k, cfg.controller.kind).check(v, f"fixed.{k}")
     names = list(cfg.grid)
     grid = list(itertools.product(*(cfg.grid[k] for k in names))) or [()]
     draws: list[dict] = [{}]
     if cfg.random:
         ss = seeds(cfg)["params"].spawn(len(cfg.random.axes))
-        cols = {k: _draw(d, cfg.random.n, np.random.default_rng(s), PARAMS[k])
+        cols = {k: _draw(d, cfg.random.n, np.random.default_rng(s), param_spec(k, cfg.controller.kind))
                 for (k, d), s in zip(cfg.random.axes.items(), ss)}
         draws = [{k: cols[k][i] for k in cols} for i in range(cfg.random.n)]
     out = []
@@ -116,6 +116,12 @@ def joystick(cfg: SweepConfig, rollout_ids, sample_list) -> np.ndarray:
             out[i, :, 0] = rng.uniform(*cfg.joystick.vx, n_seg)  # U(vx_lo, vx_hi) per segment
             out[i, :, 1] = rng.uniform(*cfg.joystick.vy, n_seg)  # U(vy_lo, vy_hi) per segment
     return out
+
+
+def command_times(cfg: SweepConfig, n_seg: int) -> np.ndarray:
+    """(n_seg,) start time of each joystick segment [s] (segment i from i x joystick.hold on)."""
+    hold = cfg.joystick.hold if cfg.joystick else cfg.duration
+    return (np.arange(n_seg) * hold).astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -247,41 +253,71 @@ def read_table(path: Path) -> dict:
 
 # ------------------------------------------------------------------ running
 class _Group:
-    """Compiled batched rollout of one scene group (built lazily, once per run)."""
+    """Compiled batched rollout of one scene group (built lazily, once per run).
 
-    def __init__(self, cfg: SweepConfig, group: str, record: bool = True):
+    spec: the ControllerSpec (None: built from cfg.controller); randomize: a brax-style plant randomizer
+    (see run_sweep) applied on top of the config's plant axes."""
+
+    def __init__(self, cfg: SweepConfig, group: str, record: bool = True, spec=None, randomize=None):
         import jax
         import jax.numpy as jnp
         import mujoco
         from mujoco import mjx
 
+        from ..sim import engine
         from . import controller as ctl
-        from . import plant, rollout
+        from . import plant
+        from .axes import schema_of_params
 
         self.cfg, self.group = cfg, group
         self.m = plant.scene_model(group)
         self.ids = plant.scene_ids(self.m)
-        self.ctl = ctl.make_controller(cfg.controller, self.m)
-        hold = cfg.joystick.hold if cfg.joystick else cfg.duration
-        self.setup = rollout.make_setup(self.m, self.ids, cfg.duration, cfg.record_hz, cfg.failure, MAX_DELAY, hold, record)
+        self.ctl = spec if spec is not None else ctl.make_controller(cfg.controller, self.m)
+        self.schema = schema_of_params(self.ctl.params, self.ctl.element_names)
+        self.axes = sorted({k for k in cfg.swept_axes() + list(cfg.fixed) if k.startswith("controller.")})
+        self._check_axes()
+        self.randomize = randomize
+        self.setup = engine.make_setup(self.m, self.ids, cfg.duration, cfg.record_hz, cfg.failure.rule(),
+                                       MAX_DELAY, record)
         d = mujoco.MjData(self.m)
         mujoco.mj_resetDataKeyframe(self.m, d, self.m.key("stand").id)
         mujoco.mj_forward(self.m, d)
         self.dx0 = mjx.put_data(self.m, d)
-        self.run = rollout.make_rollout(self.m, self.setup, self.ctl.controller)
+        self.run = engine.make_rollout(self.m, self.setup, self.ctl.controller)
         self.robot_mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
         self._fn = None
         self._jax, self._jnp = jax, jnp
         self.compile_seconds = 0.0
 
+    def _check_axes(self) -> None:
+        """The config's controller.* axes against this controller's own params (names and ranges)."""
+        from .config import ConfigError
+
+        cfg = self.cfg
+        for k in self.axes:
+            try:
+                a = self.schema.spec(k)
+                vals = ([cfg.fixed[k]] if k in cfg.fixed else []) + list(cfg.grid.get(k, ())) + list(cfg.factors.get(k, ()))
+                d = cfg.random.axes.get(k) if cfg.random else None
+                if d is not None:
+                    vals += [getattr(d, f) for f in ("low", "high", "mean") if hasattr(d, f)] + list(getattr(d, "values", ()))
+                for v in vals:
+                    a.check(v, f"key '{k}'")
+            except ValueError as e:
+                raise ConfigError(f"controller {self.ctl.name!r}: {e}") from None
+
     def inputs(self, rids: list[int], sample_list: list[dict], noise_seed: int):
         """(mx, in_axes, dx0 batch, RobotInputs batch, masses) for the given rollouts."""
         jax, jnp = self._jax, self._jnp
-        from . import plant, rollout
+        from ..sim import engine
+        from . import plant
+        from .axes import apply_axes
 
         ps = [sample_list[r] for r in rids]
         fields = plant.randomize(self.m, self.group, ps)
         mx, in_axes = plant.batched_model(self.m, fields)
+        if self.randomize is not None:
+            mx, in_axes = plant.merge_randomized(mx, in_axes, self.randomize, rids, noise_seed)
         commands = joystick(self.cfg, rids, ps)
         q0, v0 = self.initial_states(ps, commands)
         dt = self.dx0.qpos.dtype
@@ -290,13 +326,14 @@ class _Group:
         col = lambda k: np.array([p[k] for p in ps], np.float32)  # noqa: E731
         az = np.deg2rad(col("push.direction"))
         force = col("push.force")[:, None] * np.stack([np.cos(az), np.sin(az), np.zeros(n)], axis=1)
-        cp = jax.vmap(self.ctl.scale_gains, in_axes=(None, 0, 0))(
-            self.ctl.params, jnp.asarray(col("gains.kp_scale")), jnp.asarray(col("gains.kd_scale")))
+        cp = apply_axes(self.ctl.params, self.schema, {k: [p[k] for p in ps] for k in self.axes}, n,
+                        scales={"kp": col("gains.kp_scale"), "kd": col("gains.kd_scale")})
         mass = col("plant.mass_scale") * self.robot_mass
         base = jax.random.PRNGKey(noise_seed)
         keys = jax.vmap(lambda r: jax.random.fold_in(base, r))(jnp.asarray(rids, jnp.uint32))
-        robot = rollout.RobotInputs(
-            ctrl_params=cp, commands=jnp.asarray(commands),
+        robot = engine.RobotInputs(
+            ctrl_params=cp, commands=jnp.asarray(commands), command_times=jnp.asarray(
+                np.broadcast_to(command_times(self.cfg, commands.shape[1]), commands.shape[:2])),
             push_force=jnp.asarray(force, jnp.float32), push_time=jnp.asarray(col("push.time")),
             push_phase=jnp.asarray(col("push.phase")), push_duration=jnp.asarray(col("push.duration")),
             qpos_noise=jnp.asarray(col("sensing.qpos_noise")), qvel_noise=jnp.asarray(col("sensing.qvel_noise")),
@@ -347,7 +384,7 @@ def _candidates(score: np.ndarray) -> np.ndarray:
 def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepConfig, run_dir: Path,
               noise_seed: int) -> dict:
     """Run one chunk (padded to chunk_size with copies of its last rollout) and write its files."""
-    from . import metrics as metrics_mod
+    from ..sim import metrics as metrics_mod
 
     rids = list(chunk.rollouts)
     n_real = len(rids)
@@ -362,6 +399,8 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
     for k in PARAMS:
         v = [sample_list[r][k] for r in rids]
         table[k] = np.array(v) if PARAMS[k].choices else np.asarray(v, np.float64)
+    for k in group.axes:
+        table[k] = np.asarray([sample_list[r][k] for r in rids], np.float64)
     if cfg.factors:
         table["factor"] = np.array([sample_list[r]["factor"] for r in rids])
     table.update(cols)
@@ -369,7 +408,8 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
     if traj is not None:
         arrays = {"rollout": np.asarray(rids)[cand], "score": cols["score"][cand]}
         for f in traj.__dataclass_fields__:
-            arrays[f] = np.asarray(getattr(traj, f))[cand]
+            if f != "extra":
+                arrays[f] = np.asarray(getattr(traj, f))[cand]
         write_npz(_chunk_path(run_dir, chunk.id, "traj"), arrays)
     write_table(_chunk_path(run_dir, chunk.id, "table"), table)  # last: marks the chunk finished
     return table
@@ -410,17 +450,34 @@ def _env() -> dict:
 
 
 def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
-              config_path: str | None = None) -> dict:
-    """Run (or resume) a sweep into run_dir; returns the summary (rollouts, survival_rate, seconds, results, ...)."""
+              config_path: str | None = None, controller=None, randomize=None) -> dict:
+    """Run (or resume) a sweep into run_dir; returns the summary (rollouts, survival_rate, seconds, results, ...).
+
+    controller: a ControllerSpec (hzd_jax.interface) to run instead of the config's `controller`
+        section (whose kind then only selects which checks the config gets); its params' array
+        fields are the `controller.*` axes. Its name is stored with the run.
+    randomize: a plant randomizer of the brax form `randomize(model, keys) -> (batched_model, in_axes)`
+        (hzd_jax.lab.plant.merge_randomized), applied on top of the config's plant axes."""
     t_start = time.perf_counter()
     run_dir = Path(run_dir)
     res_cfg = resolved(cfg)
+    if controller is not None:
+        res_cfg["controller_override"] = controller.name
     cfg_file = run_dir / "config.json"
     cache_dir = setup_jax()  # before the library check below first uses JAX
-    try:
-        lib_path, lib_hash = library_of(cfg, check_model=True)  # before anything is written
-    except ValueError as e:
-        raise type(e)(f"{config_path}: {e}" if config_path else str(e)) from None
+    if controller is None and cfg.controller.kind == "python":
+        from .config import ConfigError
+
+        raise ConfigError(f"{config_path or 'SweepConfig'}: key 'controller.kind': 'python' needs the controller "
+                          "passed to run_sweep(..., controller=ControllerSpec)")
+    if controller is not None:
+        lib_path = Path(controller.library_path) if controller.library_path else None
+        lib_hash = controller.library_hash
+    else:
+        try:
+            lib_path, lib_hash = library_of(cfg, check_model=True)  # before anything is written
+        except ValueError as e:
+            raise type(e)(f"{config_path}: {e}" if config_path else str(e)) from None
     if run_dir.exists() and any(run_dir.iterdir()):
         if not resume:
             raise ValueError(f"run directory {run_dir} is not empty; pass --resume to continue it or choose another --out")
@@ -458,7 +515,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     t_run, n_run, compile_s = 0.0, 0, {}
     for c in todo:
         if c.group not in groups:
-            groups[c.group] = _Group(cfg, c.group)
+            groups[c.group] = _Group(cfg, c.group, spec=controller, randomize=randomize)
             if groups[c.group].ctl.library_hash != lib_hash:
                 raise ValueError(f"{lib_path}: the gait library changed while the sweep started "
                                  f"(sha256 {str(lib_hash)[:12]}... at the start, "
@@ -507,7 +564,8 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     prev = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
     atomic_write_json(run_dir / "run.json", {
         "name": cfg.name, "config_file": config_path, "code_version": code_version(),
-        "model_hash": assets.file_hash(), "library_hash": lib_hash, "controller": cfg.controller.kind,
+        "model_hash": assets.file_hash(), "library_hash": lib_hash,
+        "controller": controller.name if controller is not None else cfg.controller.kind,
         "library_file": str(lib_path) if lib_path else None,
         "env": _env(), "compilation_cache": cache_dir,
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

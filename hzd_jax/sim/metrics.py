@@ -1,11 +1,58 @@
-"""Walking metrics of one recorded rollout (NumPy; a Record with a leading time axis)."""
+"""The one metrics module: per-rollout results columns from the engine's running sums (`finalize`),
+and the step-by-step walking metrics of a recorded rollout (`step_velocities`, `walk_summary`), NumPy."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..model import spec
-from .rollout import FALL_HEIGHT
+from ..interface import CAUSES, CONTROL_DT
+
+G = 9.81  # [m/s^2]
+#: Below this horizontal travel the cost of transport is undefined (NaN) [m].
+MIN_COT_DISTANCE = 0.05
+
+
+def finalize(met: dict, duration: float, mass: np.ndarray) -> dict:
+    """Columns (each (n,)) from a dict of batched Metrics fields (NumPy).
+
+    survived; fail_time [s] (NaN if survived); cause (str); nan (bool, NaN/exploding state);
+    vel_rmse [m/s]; out_rmse [rad or m]; tau_rms, tau_peak [N m] over all motors and per motor
+    (tau_rms_<actuator>, tau_peak_<actuator>); energy [J]; distance [m]; cot [-]
+    (energy / (m g distance), NaN below MIN_COT_DISTANCE); steps; slip [m]; height_min [m];
+    tilt_max_deg; achilles_max [m]; t_survived [s]; score in [0, 1] (higher is better: the
+    survived fraction of the rollout, minus at most 0.01 for tracking error).
+    """
+    n = np.maximum(met["n"], 1).astype(float)
+    alive = met["alive"].astype(bool)
+    t_surv = np.where(alive, duration, met["fail_time"]).astype(float)
+    out = {
+        "survived": alive,
+        "fail_time": np.where(alive, np.nan, met["fail_time"]).astype(float),
+        "cause": np.array([CAUSES[c] for c in met["cause"]]),
+        "nan": met["cause"] == CAUSES.index("nan"),
+        "vel_rmse": np.sqrt(met["vel_sq"] / n),
+        "out_rmse": np.sqrt(met["out_sq"] / n),
+        "tau_rms": np.sqrt(met["tau_sq"].mean(axis=1) / n),
+        "tau_peak": met["tau_peak"].max(axis=1),
+    }
+    for i, a in enumerate(spec.ACTUATOR_NAMES):
+        out[f"tau_rms_{a}"] = np.sqrt(met["tau_sq"][:, i] / n)
+        out[f"tau_peak_{a}"] = met["tau_peak"][:, i]
+    dist = np.linalg.norm(met["p1"] - met["p0"], axis=1)
+    out["energy"] = met["energy"].astype(float)
+    out["distance"] = dist
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["cot"] = np.where(dist >= MIN_COT_DISTANCE, met["energy"] / (mass * G * dist), np.nan)
+    out["steps"] = met["steps"].astype(int)
+    out["slip"] = met["slip"].astype(float)
+    out["height_min"] = met["height_min"].astype(float)
+    out["tilt_max_deg"] = np.rad2deg(met["tilt_max"]).astype(float)
+    out["achilles_max"] = met["achilles_max"].astype(float)
+    out["t_survived"] = t_surv
+    err = np.nan_to_num(out["vel_rmse"] + out["out_rmse"], nan=1.0, posinf=1.0)
+    out["score"] = t_surv / duration - 0.01 * np.minimum(err, 1.0)
+    return out
 
 #: Step-averaged velocity is judged after this time [s] (the issue's 3 s): after the start, and after
 #: each change of the command (a joystick schedule): a step counts when it ends more than SETTLE_TIME
@@ -38,7 +85,7 @@ def step_velocities(rec, dt: float):
     (stride_heading over this step and the one before it; over this step alone for the first) [m/s],
     command at the step's end (2,) [m/s]). Steps are delimited by the controller's impacts."""
     alive = np.asarray(rec.alive, bool)
-    imp = np.nonzero(np.asarray(rec.info.impact, bool) & alive)[0]
+    imp = np.nonzero(np.asarray(rec.impact, bool) & alive)[0]
     qpos = np.asarray(rec.qpos)
     yaw = heading(qpos)
     out = []
@@ -48,14 +95,19 @@ def step_velocities(rec, dt: float):
         psi = stride_heading(yaw[imp[k - 1] if k > 0 else a: b])
         c, s = np.cos(psi), np.sin(psi)
         v = np.array([c * dp[0] + s * dp[1], -s * dp[0] + c * dp[1]]) / T
-        out.append((float(rec.t[b]), v, np.asarray(rec.command[b], float)))
+        out.append((float(frame_times(rec, dt)[b]), v, np.asarray(rec.command[b], float)))
     return out
 
 
-def settled_mask(rec, t_end) -> np.ndarray:
+def frame_times(rec, dt: float) -> np.ndarray:
+    """(n,) start time of each recorded control step of a Frame recorded at every step [s]."""
+    return np.arange(len(np.asarray(rec.alive))) * dt
+
+
+def settled_mask(rec, t_end, dt: float) -> np.ndarray:
     """(n,) bool: whether a step ending at t_end[k] [s] ends more than SETTLE_TIME after the rollout's
     start and after the last change of rec.command before it."""
-    t = np.asarray(rec.t, float)
+    t = frame_times(rec, dt)
     cmd = np.asarray(rec.command, float)
     change = np.r_[True, np.any(cmd[1:] != cmd[:-1], axis=-1)]  # the start counts as a change
     t_change = t[change]
@@ -97,14 +149,14 @@ def summarize(rec, dt: float, seconds: float) -> dict:
     walked = n_alive * dt
     survived = bool(alive.all() and len(alive) * dt >= seconds - 1e-9)
     sl = slice(0, max(n_alive, 1))
-    y = np.asarray(rec.info.y)[sl]
+    y = np.asarray(rec.tracking_error)[sl]
     rms = np.sqrt(np.mean(y ** 2, axis=0))
     u = np.asarray(rec.ctrl)[sl]
     steps = step_velocities(rec, dt)
     t_end = np.array([t for t, _, _ in steps])
-    settled = settled_mask(rec, t_end) if steps else np.zeros(0, bool)
+    settled = settled_mask(rec, t_end, dt) if steps else np.zeros(0, bool)
     err_all = np.array([v - c for _, v, c in steps]).reshape(-1, 2)
-    late = t_end - float(np.asarray(rec.t)[0]) > SETTLE_TIME if steps else np.zeros(0, bool)
+    late = t_end - float(frame_times(rec, dt)[0]) > SETTLE_TIME if steps else np.zeros(0, bool)
     nan = float("nan")
     if settled.any():
         err = err_all[settled]
@@ -130,12 +182,11 @@ def summarize(rec, dt: float, seconds: float) -> dict:
         "velocity_error_unsettled": verr_all,
         "settle_time": SETTLE_TIME,
         "n_steps_judged": int(settled.sum()),
-        "n_steps": int(np.sum(np.asarray(rec.info.impact)[sl])),
+        "n_steps": int(np.sum(np.asarray(rec.impact)[sl])),
         "output_rms": {n: float(r) for n, r in zip(spec.OUTPUT_NAMES, rms)},
         "peak_torque": {n: float(v) for n, v in zip(spec.ACTUATOR_NAMES, np.max(np.abs(u), axis=0))},
         "peak_torque_unit": "N m (motor side)",
         "pelvis_height_min": float(np.min(np.asarray(rec.qpos)[sl, 2])),
-        "fall_height": FALL_HEIGHT,
         "nan": bool(not np.all(np.isfinite(np.asarray(rec.qpos)))),
         "step_mode": modes,
         "step_velocities": [{"t": t, "v": v.tolist(), "command": c.tolist(), "judged": bool(j)}
@@ -143,4 +194,7 @@ def summarize(rec, dt: float, seconds: float) -> dict:
     }
 
 
-__all__ = ["summarize", "step_mode", "step_velocities", "stride_heading", "settled_mask", "heading", "SETTLE_TIME"]
+
+
+__all__ = ["finalize", "summarize", "step_mode", "step_velocities", "stride_heading", "settled_mask", "heading",
+           "frame_times", "SETTLE_TIME", "MIN_COT_DISTANCE"]
