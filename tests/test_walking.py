@@ -6,8 +6,8 @@ motor limits.
 Default tier: forward 0.5 m/s for 6 s (about half a minute). Slow tier: the issue's eight scenarios for
 20 s (about five minutes). Both with the controller's defaults: the paper's gains, eq. 21 in the
 decoupled form of the authors' released code (Params.pd_coupling 0). With the full stance-manifold
-Jacobian (pd_coupling 1) forward 1.0 m/s fell at 19.1 s in MuJoCo C (hzd_jax/control/README.md, ninth
-and tenth passes); with 0 all eight pass (experiments/results/walk_scenarios_library_v10.json).
+Jacobian (pd_coupling 1) forward 1.0 m/s falls in MuJoCo C; with 0 all eight pass (docs/results.md,
+"Walking").
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import json
 import numpy as np
 import pytest
 
-from experiments.walk_scenarios import SCENARIOS  # the issue's scenarios: [(t, vx, vy), ...] each
+from hzd_jax.control.scenarios import SCENARIOS, schedule
 from hzd_jax.gaitlib.library import default_library_path
 from hzd_jax.model import assets, spec
 
@@ -70,22 +70,8 @@ def test_walks_forward_with_the_papers_gains():
 def test_issue_scenarios_walk_20s(name, tmp_path):
     segs = SCENARIOS[name]
     if len(segs) > 1:  # the joystick: a schedule file for hzd walk
-        sched = {"segments": [{"t": t, "vx": vx, "vy": vy} for t, vx, vy in segs]}
-        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=sched)
+        s, rec = _walk(0.0, 0.0, 20.0, tmp_path, schedule=schedule(name))
     else:
         s, rec = _walk(*segs[0][1:], 20.0)
     _check_walked(s, rec, 20.0)
 
-
-def test_walk_tune_perturbed_starts_are_paired():
-    """experiments.walk_tune: robot k of a command starts the same in every grid combination (the
-    perturbation depends on the command and k only), and robots differ from each other."""
-    from experiments.walk_tune import perturbation
-
-    a = perturbation((1.0, 0.0), 3, 0.05)
-    np.testing.assert_array_equal(a, perturbation((1.0, 0.0), 3, 0.05))
-    assert not np.allclose(a, perturbation((1.0, 0.0), 4, 0.05))
-    assert not np.allclose(a, perturbation((0.5, 0.3), 3, 0.05))
-    assert not np.allclose(perturbation("joystick", 1, 0.05), perturbation((0.0, 0.0), 1, 0.05))
-    big = np.array([perturbation((0.0, 0.3), k, 0.05) for k in range(1, 2001)])
-    assert abs(big.std() - 0.05) < 0.003 and abs(big.mean()) < 0.003

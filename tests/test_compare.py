@@ -1,11 +1,14 @@
-"""experiments.sweep_ab: paired comparison of two sweeps (synthetic result tables, no simulation)."""
+"""hzd_jax.lab.compare and `hzd compare`: paired comparison of sweeps (synthetic result tables, no simulation)."""
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 import pytest
 
-from experiments.sweep_ab import common, compare
+from hzd_jax.lab.compare import common, envelopes, fig_envelopes
+from hzd_jax.lab.compare import paired as compare
 
 
 def _table(survived, mass):
@@ -65,8 +68,6 @@ def test_one_factor_at_a_time_sweeps():
 
 
 def test_envelope_compare_figure(tmp_path):
-    from experiments.envelope_compare import envelopes, figure
-
     f = np.array(["nominal"] * 2 + ["plant.mass_scale"] * 2)
     runs = []
     for surv in ([1, 1, 0, 1], [1, 1, 1, 1]):
@@ -75,7 +76,38 @@ def test_envelope_compare_figure(tmp_path):
         runs.append(t)
     envs = envelopes(runs)
     assert [e[0]["tolerated"] for e in envs] == [[1.0, 1.0], [1.0, 1.1]]  # 1.1: 50 % against 100 %
-    out = figure(envs, ["a", "b"], tmp_path / "env.png")
+    out = fig_envelopes(envs, ["a", "b"], tmp_path / "env.png")
     assert out.exists() and out.stat().st_size > 10_000
     with pytest.raises(ValueError, match="factors"):
         envelopes([_table([1, 0], [1.0, 1.1])])
+
+
+def _factor_run(run_dir, surv):
+    """A finished `hzd sweep` run directory holding a one-factor-at-a-time table (nominal x2, mass 1.1 x2)."""
+    from hzd_jax.lab.sweep import table_path, write_table
+
+    t = _table(surv, [1.0, 1.0, 1.1, 1.1])
+    t.update(factor=np.array(["nominal"] * 2 + ["plant.mass_scale"] * 2),
+             cause=np.where(t["survived"], "", "fall"), vel_rmse=np.full(4, 0.1), tau_peak=np.full(4, 5.0))
+    run_dir.mkdir()
+    write_table(table_path(run_dir / "results"), t)
+    return run_dir
+
+
+def test_cli_compare(tmp_path, capsys):
+    from hzd_jax.cli import main
+
+    a = _factor_run(tmp_path / "paper", [1, 1, 0, 1])
+    b = _factor_run(tmp_path / "kd2", [1, 1, 1, 1])
+    assert main(["compare", str(a), str(b), "--out", str(tmp_path / "cmp"), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert res["baseline"] == "paper" and res["paired"]["kd2"]["only_b"] == 1
+    assert res["paired"]["kd2"]["survival"] == pytest.approx([0.75, 1.0])
+    assert res["tolerated"]["plant.mass_scale"] == {"paper": [1.0, 1.0], "kd2": [1.0, 1.1]}
+    written = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert written["paired"] == res["paired"] and (tmp_path / "cmp" / "envelopes.png").stat().st_size > 10_000
+    # bad input: one line naming the problem, exit status 2
+    assert main(["compare", str(a)]) == 2
+    assert "at least two" in capsys.readouterr().err
+    assert main(["compare", str(a), str(tmp_path / "missing")]) == 2
+    assert "no results" in capsys.readouterr().err
