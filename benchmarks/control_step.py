@@ -7,7 +7,7 @@ WalkingController.step (all inputs pytrees) and as RealtimeStep (fixed gains and
 the same for jit(vmap(step)) over a batch (cost per robot = time / batch); and,
 for the record of the design choice in control/nominal.py, the kinematics of the
 step done two ways: jax.jacfwd of the scalar tree code vs the geometric assembly
-used by the controller. Results JSON in benchmarks/results/.
+used by the controller. Results JSON in runs/benchmarks/ (docs/benchmarks.md: python3 -m benchmarks.summarize).
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def main(argv=None) -> dict:
         for k in ("kinematics_geometric", "kinematics_jacfwd_tree", "mass_matrix_composite", "mass_matrix_jacfwd_rnea", "bias_rnea"):
             print(k, res[k], flush=True)
     day = datetime.date.today().isoformat()
-    out = a.out or f"benchmarks/results/control_step_cpu_{day}.json"
+    out = a.out or f"runs/benchmarks/control_step_cpu_{day}.json"
     write(res, out)
     print("wrote", out)
     return res

@@ -7,7 +7,7 @@ model (kinematics of both stance sides + D qdd + H, as the step computes them), 
 with the foot-placement offset), eq. 20's feedforward (one QR of the augmented matrix), the PD (manifold Jacobian by structured
 elimination + the minimum-norm solve by Gauss-Jordan), the whole step, and one mjx.step of the plant for scale. --trace also runs the
 whole step under jax.profiler with a Perfetto trace and sums device-kernel time by kernel name
-(needs CUPTI; on CPU it lists XLA thunks). Results JSON in benchmarks/results/.
+(needs CUPTI; on CPU it lists XLA thunks). Results JSON in runs/benchmarks/ (docs/benchmarks.md: python3 -m benchmarks.summarize).
 """
 
 from __future__ import annotations
@@ -139,7 +139,7 @@ def main(argv=None) -> dict:
             res["step_kernels_5_calls"] = _kernel_table(td)
         print(json.dumps(res["step_kernels_5_calls"], indent=1)[:6000], flush=True)
     day = datetime.date.today().isoformat()
-    out = a.out or f"benchmarks/results/controller_profile_{jax.default_backend()}_{day}.json"
+    out = a.out or f"runs/benchmarks/controller_profile_{jax.default_backend()}_{day}.json"
     write(res, out)
     print("wrote", out)
     return res

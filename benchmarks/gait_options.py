@@ -146,7 +146,7 @@ def main() -> None:
         res["summary"] = {st: summarize([x for x in rows if x["structure"] == st], a.configs) for st in a.structure}
     else:
         res["summary"] = summarize(rows, a.configs)
-    out = a.out or f"benchmarks/results/gait_options_{a.mode}_cpu_{env['date'][:10]}.json"
+    out = a.out or f"runs/benchmarks/gait_options_{a.mode}_cpu_{env['date'][:10]}.json"
     write(res, out)
     print("wrote", out)
     print(res["summary"])

@@ -60,7 +60,7 @@ def main() -> None:
     p.add_argument("--out", default=None)
     a = p.parse_args()
     res = {"benchmark": "gait_solve", "env": environment(), "results": [run(c, CONFIGS[c]) for c in a.configs]}
-    out = a.out or f"benchmarks/results/gait_solve_{res['env']['date'][:10]}.json"
+    out = a.out or f"runs/benchmarks/gait_solve_{res['env']['date'][:10]}.json"
     write(res, out)
     print("wrote", out)
 

@@ -98,7 +98,7 @@ def main() -> None:
     if not a.summarize_only:
         s = build(cfg, workers=a.workers, progress=lambda m: print(m, flush=True))
     res = measure(cfg, s)
-    out = a.out or (f"benchmarks/results/library_build_{Path(a.config).stem}_cpu{res['env']['cpu_count']}_"
+    out = a.out or (f"runs/benchmarks/library_build_{Path(a.config).stem}_cpu{res['env']['cpu_count']}_"
                     f"{res['env']['date'][:10]}.json")
     write(res, out)
     pg = res["per_gait"]

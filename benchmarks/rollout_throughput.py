@@ -111,7 +111,7 @@ def main() -> None:
     res = {"benchmark": "rollout_throughput", "model_hash": assets.file_hash(), "env": environment(),
            "controller": "stand (joint PD hold)", "counting": "physics steps (2 kHz) x robots per wall second",
            "runs": []}
-    out = a.out or f"benchmarks/results/rollout_throughput_{jax.default_backend()}_{res['env']['date'][:10]}.json"
+    out = a.out or f"runs/benchmarks/rollout_throughput_{jax.default_backend()}_{res['env']['date'][:10]}.json"
     for b in batches:
         r = measure(b, seconds)
         res["runs"].append(r)

@@ -78,7 +78,7 @@ def main() -> None:
     res["mjx"] = [mjx_rate(m, b, a.steps) for b in a.batches]
     for r in res["mjx"]:
         r["vs_mujoco_c"] = r["steps_per_s"] / res["mujoco_c_steps_per_s"]
-    out = a.out or f"benchmarks/results/step_rate_{jax.default_backend()}_{res['env']['date'][:10]}.json"
+    out = a.out or f"runs/benchmarks/step_rate_{jax.default_backend()}_{res['env']['date'][:10]}.json"
     write(res, out)
     print(f"MuJoCo C: {res['mujoco_c_steps_per_s']:.0f} steps/s")
     for r in res["mjx"]:

@@ -104,7 +104,7 @@ def main() -> None:
     a = p.parse_args()
     batches = a.batches or ([1024, 4096, 16384] if jax.default_backend() == "gpu" else [1, 16, 64])
     res = {"benchmark": "walking_throughput", "gait": a.gait, "env": environment(), "results": []}
-    out = a.out or f"benchmarks/results/walking_throughput_{jax.default_backend()}_{res['env']['date'][:10]}.json"
+    out = a.out or f"runs/benchmarks/walking_throughput_{jax.default_backend()}_{res['env']['date'][:10]}.json"
     for b in batches:  # written after every batch, so a run cut short keeps what it measured
         r = measure(a.gait, b, a.seconds)
         res["results"].append(r)

@@ -1,0 +1,141 @@
+"""The headline table of benchmark results (markdown), one row per benchmark and device, the newest result.
+
+    python3 -m benchmarks.summarize runs/benchmarks/*.json > docs/benchmarks.md
+
+Each result JSON is what a benchmark of this folder writes (`benchmark`, `env` or `environment` with
+date, backend, GPU and cores, and its numbers). Files of another shape are listed on stderr and left out.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def _best(rows, key):
+    return max(rows, key=lambda r: r[key])
+
+
+def _control_step(d):
+    out = []
+    if "one_robot_realtime" in d:
+        out.append(f"one robot, RealtimeStep: {d['one_robot_realtime']['run_us']:.0f} us")
+    if "one_robot" in d:
+        out.append(f"one robot, WalkingController.step: {d['one_robot']['run_us']:.0f} us")
+    if "batch" in d:
+        out.append(f"batch {d['batch']['batch']}: {d['batch']['per_robot_us']:.0f} us per robot")
+    return out
+
+
+def _controller_profile(d):
+    p = d["parts"]
+    return [f"batch {d['batch']}: controller step {p['step']['ms']:.2f} ms, MJX physics step {p['mjx_step']['ms']:.2f} ms"]
+
+
+def _fastest(configs: dict, what: str) -> str:
+    name, s = min(configs.items(), key=lambda kv: kv[1]["median_solve_s"])
+    return f"{what}: fastest {name}, median solve {s['median_solve_s']:.1f} s ({s['median_iterations']:g} iterations, n={s['n']})"
+
+
+def _gait_options(d):
+    if d["benchmark"].endswith("_cold"):  # summary: config -> stats of the (0, 0) cold start
+        return [_fastest(d["summary"], "cold start (0, 0)")]
+    return [_fastest(configs, f"warm start, {structure} domain(s)") for structure, configs in d["summary"].items()]
+
+
+def _gait_solve(d):
+    out = []
+    for r in d["results"][:1]:  # the first config (the default)
+        for s in r["solves"]:
+            out.append(f"{r['config']}, {s['start']} start (vx {s['vx']}): {s['wall_s']:.1f} s wall, "
+                       f"{s['iterations']} iterations")
+    return out
+
+
+def _library_build(d):
+    return [f"{d['converged']}/{d['count']} gaits converged in {d['wall_seconds']:.0f} s wall"]
+
+
+def _rollout_throughput(d):
+    r = _best(d["runs"], "batch")
+    return [f"batch {r['batch']}: {r['closed_loop']['robot_steps_per_s']:.3g} physics steps/s closed loop, "
+            f"{r['physics_only']['robot_steps_per_s']:.3g} physics only"]
+
+
+def _step_rate(d):
+    r = _best(d["mjx"], "steps_per_s")
+    return [f"MuJoCo C {d['mujoco_c_steps_per_s']:.3g} steps/s; MJX batch {r['batch']}: {r['steps_per_s']:.3g} steps/s"]
+
+
+def _walking_throughput(d):
+    r = _best(d["results"], "closed_loop_steps_per_s")
+    return [f"batch {r['batch']}: {r['closed_loop_steps_per_s']:.3g} physics steps/s walking, "
+            f"{r['physics_alone_steps_per_s']:.3g} physics alone (ratio {r['ratio_closed_loop_to_physics']:.2f})"]
+
+
+HEADLINES = {"control_step": _control_step, "controller_profile": _controller_profile,
+             "gait_options_warm": _gait_options, "gait_options_cold": _gait_options, "gait_solve": _gait_solve,
+             "library_build": _library_build, "rollout_throughput": _rollout_throughput, "step_rate": _step_rate,
+             "walking_throughput": _walking_throughput}
+
+
+def device(env: dict) -> str:
+    """The machine a result ran on, in words: the GPU, or the CPU's core count (and the GPU host it was)."""
+    gpu = (env.get("gpu") or "").split(",")[0].strip()
+    if env.get("jax_backend") == "gpu" and gpu:
+        return gpu
+    cpu = f"CPU, {env.get('cpu_count')} cores"
+    return f"{cpu} (host of an {gpu})" if gpu else cpu
+
+
+def command(benchmark: str) -> str:
+    """The command that reruns a benchmark (gait_options_warm -> python3 -m benchmarks.gait_options warm)."""
+    for mode in ("warm", "cold"):
+        if benchmark.endswith(f"_{mode}"):
+            return f"python3 -m benchmarks.{benchmark[:-len(mode) - 1]} {mode}"
+    return f"python3 -m benchmarks.{benchmark}"
+
+
+def rows(paths) -> list[dict]:
+    """The newest result per (benchmark, device), sorted by benchmark then device."""
+    newest: dict[tuple[str, str], dict] = {}
+    for path in paths:
+        try:
+            d = json.loads(Path(path).read_text())
+            env = d.get("env") or d.get("environment")
+            name = d["benchmark"]
+            lines = HEADLINES[name](d)
+            date = env["date"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"summarize: {path}: left out (not a benchmark result of a known shape: {e!r})", file=sys.stderr)
+            continue
+        key = (name, device(env))
+        row = {"benchmark": name, "device": key[1], "date": date, "headline": lines, "file": Path(path).name}
+        if key not in newest or date > newest[key]["date"]:
+            newest[key] = row
+    return [newest[k] for k in sorted(newest)]
+
+
+def markdown(table: list[dict]) -> str:
+    out = ["# Benchmarks: headline results", "",
+           "Generated by `python3 -m benchmarks.summarize runs/benchmarks/*.json > docs/benchmarks.md`: the newest",
+           "result per benchmark and device. Rerun a benchmark with the command in the first column.", "",
+           "| command | device | date (UTC) | headline | result file |", "| --- | --- | --- | --- | --- |"]
+    for r in table:
+        out.append(f"| `{command(r['benchmark'])}` | {r['device']} | {r['date'][:10]} | "
+                   f"{'; '.join(r['headline'])} | {r['file']} |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> int:
+    paths = sys.argv[1:] if argv is None else argv
+    if not paths:
+        print("usage: python3 -m benchmarks.summarize RESULT.json [...] > docs/benchmarks.md", file=sys.stderr)
+        return 2
+    sys.stdout.write(markdown(rows(paths)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
