@@ -1,6 +1,6 @@
 """XLA CPU settings for every entry point that runs JAX on a CPU (no jax import here: set them first).
 
-PITFALLS.md: batched MJX on a 2-core CPU stalled (all XLA threads idle, the main thread waiting) with
+docs/pitfalls.md: batched MJX on a 2-core CPU stalled (all XLA threads idle, the main thread waiting) with
 XLA's defaults; these settings cleared it (also seen by experiments.walk_tune, twice, at batch 64). They
 also fix the float32 rounding that `hzd walk`, the experiments and the tests share: the forward 1.0 m/s
 run is sensitive enough to read differently under XLA's defaults (hzd_jax/control/README.md, seventh

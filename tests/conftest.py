@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-# PITFALLS.md: these XLA CPU settings cleared stalls of batched MJX on 2-core machines.
+# docs/pitfalls.md: these XLA CPU settings cleared stalls of batched MJX on 2-core machines.
 from hzd_jax.xla_flags import use_cpu_flags
 
 use_cpu_flags()

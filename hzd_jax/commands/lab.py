@@ -11,7 +11,7 @@ hzd_jax.lab.render.render_rollout.
 from __future__ import annotations
 
 
-# before jax is imported: the XLA CPU settings of PITFALLS.md. (MUJOCO_GL is not set here: where the
+# before jax is imported: the XLA CPU settings of docs/pitfalls.md. (MUJOCO_GL is not set here: where the
 # EGL library is missing, mujoco then fails to import; hzd_jax.lab.render picks a backend itself.)
 from ..xla_flags import use_cpu_flags
 

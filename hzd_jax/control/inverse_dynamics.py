@@ -21,7 +21,7 @@ constrained rows). Why not two QRs with explicit Q factors: forming Q
 (orgqr / householder_product) was 1.3 ms of the 3.5 ms control step for 16384
 robots on an H100 (benchmarks/controller_profile.py).
 Pure functions of arrays; float32 or float64 follows the inputs; matmuls at
-HIGHEST precision (TF32 on GPUs would spoil the decomposition, PITFALLS.md).
+HIGHEST precision (TF32 on GPUs would spoil the decomposition, docs/pitfalls.md).
 """
 
 from __future__ import annotations

@@ -159,7 +159,7 @@ def code_version() -> str:
 
 
 def setup_jax() -> str:
-    """XLA CPU settings of PITFALLS.md, fp32 matmuls at full precision (unless JAX_DEFAULT_MATMUL_PRECISION
+    """XLA CPU settings of docs/pitfalls.md, fp32 matmuls at full precision (unless JAX_DEFAULT_MATMUL_PRECISION
     says otherwise) and JAX's persistent compilation cache; returns the cache dir.
 
     Full precision: on H100/H200, JAX's default runs fp32 matmuls as TF32. Measured on an H200

@@ -67,7 +67,7 @@ CONTACT_RADIUS = 0.01
 
 #: Simulation options: 2 kHz physics (control at 1 kHz, two physics steps per
 #: control step), Newton solver with 4 iterations and 8 line-search steps
-#: (PITFALLS.md: 4/8 was NaN-free on perturbed rollouts, 1/4 was not), Euler
+#: (docs/pitfalls.md: 4/8 was NaN-free on perturbed rollouts, 1/4 was not), Euler
 #: integration (joint damping is integrated implicitly by MuJoCo's Euler).
 TIMESTEP = 0.0005
 SOLVER_ITERATIONS = 4
