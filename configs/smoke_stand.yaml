@@ -1,4 +1,4 @@
-# The README's main job: a CPU-sized standing robustness sweep (64 rollouts x 3 s).
+# A CPU-sized standing robustness sweep (64 rollouts x 3 s).
 # The robot stands under the joint PD hold of hzd_jax.sim.stand and is pushed on the
 # pelvis (4 forces x 4 directions, 0.1 s at t = 1 s) while its plant differs from the
 # controller's model (4 seeded random draws of mass, springs, friction, motor strength)

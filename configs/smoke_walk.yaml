@@ -1,7 +1,7 @@
-# The future main job: a CPU-sized walking robustness sweep (36 rollouts x 4 s, one compiled rollout).
+# The main job (README): a CPU-sized walking robustness sweep (36 rollouts x 4 s, one compiled rollout).
 #   hzd sweep configs/smoke_walk.yaml --out runs/smoke_walk --resume && hzd report runs/smoke_walk --json
-# Until gaits/cassie_library.npz exists, run it on a single gait (a 1 x 1 library):
-#   hzd sweep configs/smoke_walk.yaml --out runs/smoke_walk --library gaits/single/gait_vx+0.50_vy+0.00.npz
+# On a single gait instead of the library (a 1 x 1 library):
+#   hzd sweep configs/smoke_walk.yaml --out runs/smoke_walk1 --library gaits/single/gait_vx+0.50_vy+0.00.npz
 # The walking controller of the paper's Sec. IV starts every robot from the initial state of the
 # library gait nearest to its command (left stance, tau = 0) and follows the commanded speed
 # (3 x 3 grid inside the library's box) while it is pushed sideways once (4 forces, 0.1 s,

@@ -1,5 +1,5 @@
 # configs/walk_envelope.yaml with the output PD damping K_d x 2 (the paper's K_p): the same 3078 samples, so
-# `python -m experiments.sweep_ab RUN RUN_KD2` compares the two envelopes rollout by rollout.
+# `hzd compare RUN RUN_KD2` compares the two envelopes rollout by rollout.
 #   hzd sweep configs/walk_envelope_kd2.yaml --out runs/walk_envelope_kd2 --resume && hzd report runs/walk_envelope_kd2
 name: walk_envelope_kd2
 seed: 2

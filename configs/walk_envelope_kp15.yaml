@@ -1,5 +1,5 @@
 # configs/walk_envelope.yaml with the output PD gains K_p x 1.5 (the paper's K_d): the same 3078 samples, so
-# `python -m experiments.sweep_ab RUN RUN_KP15` compares the two envelopes rollout by rollout.
+# `hzd compare RUN RUN_KP15` compares the two envelopes rollout by rollout.
 #   hzd sweep configs/walk_envelope_kp15.yaml --out runs/walk_envelope_kp15 --resume && hzd report runs/walk_envelope_kp15
 name: walk_envelope_kp15
 seed: 2

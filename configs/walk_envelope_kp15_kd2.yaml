@@ -1,5 +1,5 @@
-# configs/walk_envelope.yaml with K_p x 1.5 and K_d x 2 together (not run on a GPU yet; on the CPU cut of walk_robustness
-# this pair gave 90 % against 41 % for the paper's gains): the same 3078 samples as the other envelope configs.
+# configs/walk_envelope.yaml with K_p x 1.5 and K_d x 2 together (docs/results.md, "Robustness": the pair on the
+# CPU cut of walk_robustness): the same 3078 samples as the other envelope configs.
 #   hzd sweep configs/walk_envelope_kp15_kd2.yaml --out runs/walk_envelope_kp15_kd2 --resume && hzd report runs/walk_envelope_kp15_kd2
 name: walk_envelope_kp15_kd2
 seed: 2

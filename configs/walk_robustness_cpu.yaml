@@ -2,8 +2,7 @@
 # heightfield), 12 draws x 2 speeds x 2 push forces = 48 rollouts of 10 s, about 5 min on 2 cores.
 #   hzd sweep configs/walk_robustness_cpu.yaml --out runs/walk_robustness_cpu --resume && hzd report runs/walk_robustness_cpu
 # Two controller settings on the same draws: copy this file, change the `controller` section (and the name),
-# sweep both, then `python -m experiments.sweep_ab RUN_A RUN_B` (hzd_jax/lab/README.md, tenth pass: the paper's
-# K_p 33 % survive, K_p x 1.5 65 %).
+# sweep both, then `hzd compare RUN_A RUN_B` (docs/results.md, "Robustness").
 name: walk_robustness_cpu
 seed: 2
 duration: 10.0
