@@ -1,10 +1,9 @@
 """XLA CPU settings for every entry point that runs JAX on a CPU (no jax import here: set them first).
 
 docs/pitfalls.md: batched MJX on a 2-core CPU stalled (all XLA threads idle, the main thread waiting) with
-XLA's defaults; these settings cleared it (also seen by experiments.walk_tune, twice, at batch 64). They
-also fix the float32 rounding that `hzd walk`, the experiments and the tests share: the forward 1.0 m/s
-run is sensitive enough to read differently under XLA's defaults (hzd_jax/control/README.md, seventh
-pass). They do not affect a GPU's kernels.
+XLA's defaults; these settings cleared it. They also fix the float32 rounding that `hzd walk`, the lab
+and the tests share: a walking run near its stability margin reads differently under XLA's defaults
+(hzd_jax/control/README.md, "Float32 and XLA CPU flags"). They do not affect a GPU's kernels.
 """
 
 from __future__ import annotations

@@ -356,7 +356,7 @@ def test_ray_local_runtime(tmp_path):
     _check_continuation(cfg, log)
 
 
-# ----------------------------------------------------------------------------- polish (second pass)
+# ----------------------------------------------------------------------------- polish (re-solving after the build)
 def test_find_outliers_analytic():
     from hzd_jax.gaitlib.polish import find_outliers
 

@@ -86,46 +86,33 @@ PAPER_ACC_KP = (1.25, 1.90)
 PAPER_ACC_KV = (0.80, 0.60)
 PAPER_ACC_KI = (1.90, 0.0)
 PAPER_DECAY = 0.9995
-#: Foot-placement PD gains [s]: the paper gives no values; ours.
-# The paper does not give K~p, K~d. Chosen by a batched MJX search on the shipped library
-# (experiments/walk_tune.py, H100, experiments/results/walk_tune_gpu_h100*.json): the lateral
-# derivative gain decides survival (mean commands survived of 7 over the grid: 0.38 / 2.47 / 5.53
-# for K~d,y = 0 / 0.05 / 0.15); with these values 6 of 7 commands walk 20 s (all but vx = 1.0 m/s).
-# Eighth pass: lateral (K~p,y, K~d,y) (0.15, 0.15) -> (0.10, 0.20), which damps the lateral six-step mode:
-# MJX on a CPU, the issue's eight scenarios x 8 robots, paper output gains, the same seeds: 51 -> 58 of 64
-# walk 20 s, 43 -> 54 within 0.1 m/s, no scenario worse (experiments/results/walk_mjx_cpu_fp_y_*_all.json).
+#: Foot-placement PD gains K~p, K~d [s] (x, y): the paper gives no values; ours, chosen by batched MJX search
+# over the eight scenarios. The lateral derivative gain decides survival; (K~p,y, K~d,y) (0.10, 0.20) damps the
+# lateral six-step mode best (docs/results.md, "Walking").
 FP_KP = (0.10, 0.10)
 FP_KD = (0.15, 0.20)
-#: Touch-down: the swing foot's lowest point at or below the stance foot's lowest point [m] (the paper gives
-# no rule). With 0.01 m the step ended while the swing foot was still ~1 cm in the air (planned touch-down
-# tau = 1, detected at tau 0.93 at 1.0 m/s); the new swing leg lifted off before the new stance foot was on
-# the ground, both feet were off the ground for ~10-20 ms and the new stance foot landed on its heel and
-# rolled (measured, experiments/results/walk_diagnosis_forward_1.0.md).
+#: Touch-down: the swing foot's lowest point at or below the stance foot's lowest point plus this [m] (the
+# paper gives no rule). With 0.01 m the step ended with the swing foot still ~1 cm in the air, both feet left
+# the ground for 10-20 ms and the new stance foot landed on its heel and rolled (docs/results.md, "Walking").
 IMPACT_HEIGHT = 0.0
-#: Stance-foot torque bound as a fraction of eq. 4's limit (l/2) lambda_z (the paper's controller gives no
-# bound; the gaits keep |M_y| <= 0.5 (l/2) F_z at the nodes). 1.0 let the passive stance foot roll onto
-# its toe or heel sphere at 1.0 m/s; see FOOT_MOMENT_CAP in the diagnosis note.
+#: Stance-foot torque bound as a fraction of eq. 4's limit (l/2) lambda_z [-] (the paper's controller gives no
+# bound; the gaits keep |M_y| <= 0.5 (l/2) F_z at the nodes). 1.0 let the stance foot roll onto its toe or heel
+# at 1.0 m/s; 0.1 (nearly passive) falls within 20 s (docs/results.md, "Robustness").
 FOOT_MOMENT_CAP = 0.7
 #: Slew-rate limit of the commanded velocity v^d [m/s^2] (x, y); 0 = off. The paper is silent on command
-# shaping. MuJoCo C, the issue's joystick schedule (steps 0 -> 0.5 -> (0.5, 0.3) -> (-0.3, 0) every 5 s):
-# off: fell at 16.6 s; 0.5: 20 s (worst step error 1.03, min pelvis height 0.92 m); 0.25: 20 s (0.89,
-# 0.96 m). 0.25 m/s^2 = 0.1 m/s per 0.4 s step, the library's grid spacing. Constant commands pass unchanged.
-# y: 0.125 (sixth pass): a y ramp at 0.25 excited the lateral mode once the x overshoot was gone (COMMAND_FF).
+# shaping. x: 0.25 m/s^2 = 0.1 m/s per 0.4 s step, the library's grid spacing (unfiltered, the joystick schedule
+# fell); y: 0.125, because a faster y ramp excites the lateral step-to-step mode. Constant commands pass unchanged
+# (docs/results.md, "Walking").
 COMMAND_RATE = (0.25, 0.125)
-#: Feed-forward of the command filter's rate into the base acceleration target (x, y); 0 = off (the paper has no
-# such term; ours). It affects only a changing command (the joystick). With it off, the x integral (k_i,x 1.9)
-# winds up while the robot lags a ramp and overshoots after it (0.5 -> 0.60 m/s). Measured on the joystick
-# (walk_c_joystick_command_ff.json, walk_gpu_h100_joystick_command_ff.json, walk_mjx_cpu_joystick_rate_y.json):
-# MuJoCo C with the y rate 0.25: off 0.131, (1, 0) 0.119, (1, 1) 0.135; on an H100 (16 robots, paper gains)
-# (1, 0) cuts the worst x error 0.119 -> 0.039 but the y error grows 0.104 -> 0.169. With (1, 0) and the y rate
-# 0.125: MuJoCo C 0.065; MJX CPU: see the control README (sixth pass).
+#: Feed-forward of the command filter's rate into the base acceleration target (x, y) [-]; 0 = off (ours, not
+# the paper's). It acts only while a command changes: without it the x integral (k_i,x 1.9) winds up while the
+# robot lags a ramp and overshoots after it; in y it made the lateral error grow, so y is off
+# (docs/results.md, "Walking").
 COMMAND_FF = (1.0, 0.0)
-#: Eq. 21's dy/dq_m (Params.pd_coupling): 0.0 the decoupled form of the authors' released code, 1.0 the full
-# stance-manifold Jacobian. Tenth pass, the paper's gains, MJX on an H200, the issue's 8 scenarios x 12 robots
-# (experiments/results/walk_gpu_h200_s10_pd_coupling.json): 1.0: 90 of 96 walk 20 s and 79 within 0.1 m/s (1.0 m/s:
-# 7 / 2 of 12); 0.5: 96 / 94; 0.0: 96 / 96, worst error 0.052 m/s. With 1.0 the PD of the pelvis (500 N m/rad) and
-# of the swing leg pitch (200) reached the swing foot motor (K_p 25) through the foot-pitch row, and the foot
-# landed tilted (ninth pass).
+#: Eq. 21's dy/dq_m (Params.pd_coupling) [-]: 0.0 the decoupled form of the authors' released code, 1.0 the
+# full stance-manifold Jacobian. With 1.0 the PD of the pelvis and of the swing leg pitch reaches the light swing
+# foot motor through the foot-pitch row and the foot lands tilted; with 0.0 all eight scenarios walk with the
+# paper's gains (docs/results.md, "Walking").
 PD_COUPLING = 0.0
 CONTROL_DT = 0.001  # [s] 1 kHz (paper Sec. IV-C)
 

@@ -18,8 +18,8 @@ holds the reflected right-hand side. So with R_M = qr(M, mode="r"),
 is one back substitution for both, and Q is never formed. These are exactly the
 numbers of eq. 17-20 (the least squares over the null space, lambda from the
 constrained rows). Why not two QRs with explicit Q factors: forming Q
-(orgqr / householder_product) was 1.3 ms of the 3.5 ms control step for 16384
-robots on an H100 (benchmarks/controller_profile.py).
+(orgqr / householder_product) was about a third of a batched GPU control step
+(benchmarks/controller_profile.py; docs/results.md, "Throughput").
 Pure functions of arrays; float32 or float64 follows the inputs; matmuls at
 HIGHEST precision (TF32 on GPUs would spoil the decomposition, docs/pitfalls.md).
 """

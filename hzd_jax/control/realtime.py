@@ -3,7 +3,7 @@
 `WalkingController.step` takes its gains, state, measurement and library as pytrees, so that the lab
 can vmap it over robots that differ in all of them. Each call then passes 35 argument leaves and
 returns 24 (the state and the Info diagnostics), and on a CPU XLA's per-call cost grows with the number
-of leaves (this VM, a jitted no-op with the same arguments: ~1 us per input, ~2.7 us per output). A robot on
+of leaves (a jitted no-op with the same arguments: ~1 us per input, ~2.7 us per output; docs/results.md). A robot on
 hardware runs one controller with fixed gains and one library and needs only the torque and the next
 state. `RealtimeStep` compiles exactly that: gains and library are constants of the compiled program,
 the state travels as one flat float32 vector, and a call takes (state, qpos, qvel, time, command) and

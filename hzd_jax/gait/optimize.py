@@ -27,10 +27,9 @@ from .problem import LAM_SCALE, NLP_VERSION, ProblemOptions, build_problem, rese
 #: IPOPT settings (see benchmarks/gait_solve.py for the measurements behind them)
 IPOPT_DEFAULTS = {
     "ipopt.linear_solver": "mumps",
-    # METIS fill-reducing ordering (MUMPS's automatic choice is the default, 7). Measured on 2 cores
-    # (benchmarks/results/gait_options_*): per-iteration CPU time -35 % (two domains) to -55 % (one),
-    # and the (0, 0) cold start converges in 21 iterations (Solve_Succeeded, objective 0.6311)
-    # instead of 342 (Solved_To_Acceptable_Level at 0.9716, a worse point). SPRAL: 2.5-4x slower.
+    # METIS fill-reducing ordering (MUMPS's automatic choice is the default, 7): per-iteration CPU time
+    # -35 % (two domains) to -55 % (one), and the (0, 0) cold start converges in 21 iterations instead
+    # of 342 to a worse point; SPRAL 2.5-4x slower (benchmarks/gait_options.py; docs/results.md).
     "ipopt.mumps_pivot_order": 5,
     "ipopt.tol": 1e-3,  # the authors: tol 1e-3 (CASSIE_FACTS.md); constraints held to 1e-6 below
     "ipopt.constr_viol_tol": 1e-6,

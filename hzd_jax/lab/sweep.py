@@ -162,10 +162,9 @@ def setup_jax() -> str:
     """XLA CPU settings of docs/pitfalls.md, fp32 matmuls at full precision (unless JAX_DEFAULT_MATMUL_PRECISION
     says otherwise) and JAX's persistent compilation cache; returns the cache dir.
 
-    Full precision: on H100/H200, JAX's default runs fp32 matmuls as TF32. Measured on an H200
-    (experiments/results/gpu_walk_check_h200.json, smoke_walk, 36 robots): with TF32, 17 of 36
-    fail times differed from the CPU run by more than 1 ms (up to 24 ms) and 3 step counts
-    differed; at 'highest', 4 (up to 12 ms) and none, at the same throughput."""
+    Full precision: on recent NVIDIA GPUs JAX's default runs fp32 matmuls as TF32, which moved
+    smoke_walk's fail times against the CPU run by up to 24 ms; 'highest' costs no throughput
+    (docs/results.md, "Throughput")."""
     from ..xla_flags import use_cpu_flags
 
     use_cpu_flags()
