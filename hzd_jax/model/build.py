@@ -424,7 +424,7 @@ def settle(m, qpos: np.ndarray, ctrl: np.ndarray, seconds: float = 8.0) -> np.nd
     """
     import mujoco
 
-    from ..sim.stand import pd_hold_ctrl
+    from .hold import pd_hold_ctrl
 
     d = mujoco.MjData(m)
     d.qpos[:] = qpos
