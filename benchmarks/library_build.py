@@ -22,8 +22,8 @@ TARGET_WALL_SECONDS = 30 * 60  # issue 4: the full library in <= 30 min on a 2-c
 
 def measure(cfg, build_summary: dict | None = None) -> dict:
     from benchmarks._common import environment
-    from hzd_jax.gaitlib.build import read_status, status_path
-    from hzd_jax.gaitlib.config import DEFAULT_SOLVER
+    from hzd_jax.gaitbuild.build import read_status, status_path
+    from hzd_jax.gaitbuild.config import DEFAULT_SOLVER
     from hzd_jax.gaitlib.summary import distribution, library_file_summary
 
     bd = cfg.resolved_build_dir
@@ -84,8 +84,8 @@ def measure(cfg, build_summary: dict | None = None) -> dict:
 
 def main() -> None:
     from benchmarks._common import write
-    from hzd_jax.gaitlib.build import build
-    from hzd_jax.gaitlib.config import load_config
+    from hzd_jax.gaitbuild.build import build
+    from hzd_jax.gaitbuild.config import load_config
 
     p = argparse.ArgumentParser()
     p.add_argument("--config", default="configs/gait_library.yaml")

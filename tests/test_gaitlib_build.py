@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hzd_jax.gaitlib import build as B
-from hzd_jax.gaitlib.config import DEFAULT_OUT, BuildConfig, GridAxis, config_from_dict, load_config
+from hzd_jax.gaitbuild import build as B
+from hzd_jax.gaitbuild.config import DEFAULT_OUT, BuildConfig, GridAxis, config_from_dict, load_config
 from hzd_jax.gaitlib.record import COEF_SHAPES, GaitFileError, GaitRecord, load_library_arrays
 
 DOUBLE = "tests.test_gaitlib_build:double_solver"
@@ -308,8 +308,8 @@ def test_build_dir_of_other_solver_options_is_refused(tmp_path):
 _BUILD_SCRIPT = """
 import sys, json
 from pathlib import Path
-from hzd_jax.gaitlib.build import build
-from hzd_jax.gaitlib.config import BuildConfig, GridAxis
+from hzd_jax.gaitbuild.build import build
+from hzd_jax.gaitbuild.config import BuildConfig, GridAxis
 cfg = BuildConfig(vx=GridAxis(-0.1, 0.2, 0.1), vy=GridAxis(-0.1, 0.1, 0.1), solver={solver!r},
                   solver_options={opts!r}, out=Path({out!r}), workers=2)
 s = build(cfg, progress=lambda m: print(m, flush=True))
@@ -358,7 +358,7 @@ def test_ray_local_runtime(tmp_path):
 
 # ----------------------------------------------------------------------------- polish (second pass)
 def test_find_outliers_analytic():
-    from hzd_jax.gaitlib.polish import find_outliers
+    from hzd_jax.gaitbuild.polish import find_outliers
 
     obj = {(i, j): 1.0 + 0.1 * i ** 2 + 0.2 * j ** 2 for i in range(4) for j in range(3)}  # convex: none
     cls = {k: True for k in obj}
@@ -373,7 +373,7 @@ def test_find_outliers_analytic():
 
 
 def test_polish_replaces_a_worse_local_optimum_and_is_idempotent(tmp_path):
-    from hzd_jax.gaitlib.polish import polish
+    from hzd_jax.gaitbuild.polish import polish
 
     # (0.1, 0) is warm-started from (0, 0) by continuation and lands 0.5 above its optimum,
     # which only a warm start from (0.2, 0) finds
@@ -400,7 +400,7 @@ def test_polish_replaces_a_worse_local_optimum_and_is_idempotent(tmp_path):
 def test_shipped_library_has_no_objective_outliers():
     """The shipped library is polished: no gait's objective exceeds its neighbours' prediction by 2 %
     (before `hzd gaits polish`, four vy = +-0.1 gaits did by 3-15 %)."""
-    from hzd_jax.gaitlib.polish import find_outliers
+    from hzd_jax.gaitbuild.polish import find_outliers
 
     if not DEFAULT_OUT.exists():
         pytest.skip("no shipped library")

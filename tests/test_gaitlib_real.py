@@ -10,8 +10,8 @@ import json
 import numpy as np
 import pytest
 
-from hzd_jax.gaitlib import build as B
-from hzd_jax.gaitlib.config import BuildConfig, GridAxis
+from hzd_jax.gaitbuild import build as B
+from hzd_jax.gaitbuild.config import BuildConfig, GridAxis
 from hzd_jax.gaitlib.record import COEF_FIELDS, GaitRecord, load_library_arrays
 
 pytestmark = pytest.mark.slow

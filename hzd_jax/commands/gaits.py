@@ -1,61 +1,80 @@
 """`hzd gaits ...`: build, inspect and plot gait libraries.
 
     hzd gaits build CONFIG [--workers N] [--ray-address ADDR | --ray-local] [--json]
+                                              (every stage: solve, mirror, polish, library file)
     hzd gaits status CONFIG [--json]          (progress of a running or stopped build, read-only)
     hzd gaits polish CONFIG [--tol 0.02] [--max-rounds 4] [--tries 2] [--json]
-                                              (re-solve gaits continuation left on a worse optimum)
+                                              (the polish stage alone: re-solve gaits continuation
+                                              left on a worse optimum)
     hzd gaits info LIBRARY [--json]
     hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
 
-`build` resumes an interrupted build of the same config (per-gait files in the build
+`build` runs every stage of the config (hzd_jax.gaitbuild.build): continuation solves (of the
+vy >= 0 half, its mirror images at vy < 0 and then the rest with `mirror: true`), the polish
+stage (with `polish:`) and the library file, which records the command, code version and wall
+time. It resumes an interrupted build of the same config (per-gait files in the build
 directory); it exits 0 when every gait converged, 1 when some failed, 130 on Ctrl-C.
+`polish` runs the polish stage alone (on a build whose config has no `polish:`, or again).
 """
 
 from __future__ import annotations
 
+import shlex
 import sys
 
 
 def _cmd_build(args) -> int:
     from hzd_jax.cli import emit
-    from hzd_jax.gaitlib.build import build
-    from hzd_jax.gaitlib.config import load_config
+    from hzd_jax.gaitbuild.build import build
+    from hzd_jax.gaitbuild.config import load_config
     from hzd_jax.gaitlib.summary import format_summary
 
     cfg = load_config(args.config)
     if args.workers is not None and args.workers < 0:
         raise ValueError(f"--workers: expected an integer >= 0, got {args.workers}")
+    opts = ((["--workers", str(args.workers)] if args.workers is not None else [])
+            + (["--ray-address", args.ray_address] if args.ray_address else [])
+            + (["--ray-local"] if args.ray_local else []))
     try:
         s = build(cfg, workers=args.workers, ray_address=args.ray_address, use_ray=args.ray_local,
-                  progress=lambda m: print(m, file=sys.stderr, flush=True))
+                  progress=lambda m: print(m, file=sys.stderr, flush=True),
+                  command=shlex.join(["hzd", "gaits", "build", args.config, *opts]))
     except KeyboardInterrupt:
         print(f"hzd gaits build: interrupted; run the same command again to resume "
               f"(solved gaits are kept in {cfg.resolved_build_dir})", file=sys.stderr)
         return 130
-    emit(s, args.json, format_summary(s))
+    human = format_summary(s)
+    if "polish" in s:
+        human += "\n" + _polish_line(s["polish"])
+    emit(s, args.json, human)
     return 0 if s["solved"] == s["count"] else 1
+
+
+def _polish_line(p: dict) -> str:
+    return "polish: " + (", ".join(
+        f"({r['vx']:+.2f}, {r['vy']:+.2f}) {r['objective_before']:.4f} -> {r['objective_after']:.4f}"
+        for r in p["replaced"]) or "no gait replaced") + f"; {p['attempts']} solves, {len(p['outliers_left'])} outliers left"
 
 
 def _cmd_polish(args) -> int:
     from hzd_jax.cli import emit
-    from hzd_jax.gaitlib.config import load_config
-    from hzd_jax.gaitlib.polish import polish
+    from hzd_jax.gaitbuild.config import load_config
+    from hzd_jax.gaitbuild.polish import polish
     from hzd_jax.gaitlib.summary import format_summary
 
+    opts = [x for k, v in (("--tol", args.tol), ("--max-rounds", args.max_rounds), ("--tries", args.tries))
+            if v is not None for x in (k, str(v))]
     s = polish(load_config(args.config), tol=args.tol, max_rounds=args.max_rounds, tries=args.tries,
-               progress=lambda m: print(m, file=sys.stderr, flush=True))
-    p = s["polish"]
-    human = format_summary(s) + "\npolish: " + (", ".join(
-        f"({r['vx']:+.2f}, {r['vy']:+.2f}) {r['objective_before']:.4f} -> {r['objective_after']:.4f}"
-        for r in p["replaced"]) or "no gait replaced") + f"; {p['attempts']} solves, {len(p['outliers_left'])} outliers left"
-    emit(s, args.json, human)
+               progress=lambda m: print(m, file=sys.stderr, flush=True),
+               command=shlex.join(["hzd", "gaits", "polish", args.config, *opts]))
+    emit(s, args.json, format_summary(s) + "\n" + _polish_line(s["polish"]))
     return 0
 
 
 def _cmd_status(args) -> int:
     from hzd_jax.cli import emit
-    from hzd_jax.gaitlib.build import progress_report
-    from hzd_jax.gaitlib.config import load_config
+    from hzd_jax.gaitbuild.build import progress_report
+    from hzd_jax.gaitbuild.config import load_config
 
     s = progress_report(load_config(args.config))
     med = s["seconds"]["median"]
@@ -88,8 +107,9 @@ def register(subparsers) -> None:
     g = subparsers.add_parser("gaits", help="gait libraries: build, info, plot").add_subparsers(
         dest="gaits_command", required=True)
 
-    a = g.add_parser("build", help="build (or resume) a gait library from a config file")
-    a.add_argument("config", help="YAML build config, e.g. configs/gait_library.yaml")
+    a = g.add_parser("build", help="build (or resume) a gait library from a config file: every stage "
+                                   "(solve, mirror, polish, assemble) in one command")
+    a.add_argument("config", help="YAML build config, e.g. configs/gait_library.yaml (the shipped library)")
     a.add_argument("--workers", type=int, default=None,
                    help="solver processes (default: the config's, else one per core; 0: in this process)")
     r = a.add_mutually_exclusive_group()
@@ -98,13 +118,17 @@ def register(subparsers) -> None:
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_build)
 
-    a = g.add_parser("polish", help="re-solve the gaits of a build whose objective is an outlier among its "
-                                    "neighbours' (a worse local optimum), then reassemble the library")
+    a = g.add_parser("polish", help="the polish stage of a build alone: re-solve the gaits whose objective is "
+                                    "an outlier among its neighbours' (a worse local optimum), then reassemble "
+                                    "the library (`build` runs it when the config has `polish:`)")
     a.add_argument("config", help="YAML build config of a finished build")
-    a.add_argument("--tol", type=float, default=0.02,
-                   help="relative objective excess over the neighbours' prediction that marks an outlier")
-    a.add_argument("--max-rounds", type=int, default=4, help="rounds of outlier detection and re-solving")
-    a.add_argument("--tries", type=int, default=2, help="warm starts (neighbours) per outlier and round")
+    a.add_argument("--tol", type=float, default=None,
+                   help="relative objective excess over the neighbours' prediction that marks an outlier "
+                        "(default: the config's polish.tol, else 0.02)")
+    a.add_argument("--max-rounds", type=int, default=None,
+                   help="rounds of outlier detection and re-solving (default: the config's, else 4)")
+    a.add_argument("--tries", type=int, default=None,
+                   help="warm starts (neighbours) per outlier and round (default: the config's, else 2)")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_polish)
 

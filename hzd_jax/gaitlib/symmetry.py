@@ -5,7 +5,8 @@ velocity vy onto a right-stance motion at -vy. A mirrored record swaps its two d
 maps every array through R. The robot model is symmetric up to the URDF's pelvis
 (CoM y 0.346 mm and small products of inertia), so a mirrored gait meets MuJoCo's inverse
 dynamics to about 5e-4 of the torque limit instead of the solver's tolerance (measured by
-`hzd_jax.gait.check.dynamics_residual_mujoco`, recorded in the mirrored record's stats).
+`hzd_jax.gait.check.dynamics_residual_mujoco`; the library build, hzd_jax.gaitbuild.mirror,
+records it in each mirrored record's stats).
 """
 
 from __future__ import annotations
@@ -61,63 +62,3 @@ def mirror_record(rec: GaitRecord) -> GaitRecord:
         stats=stats, meta=meta,
     )
     return out
-
-
-def write_mirror(build_dir, rec: GaitRecord, model, **status_extra) -> None:
-    """Write the mirror image of the solved gait rec at (vx, -vy) into build_dir, with its MuJoCo
-    inverse-dynamics residual, and append a status entry saying so (status_extra adds keys). The caller
-    holds the lock of the gait at (vx, -vy)."""
-    import datetime
-    from pathlib import Path
-
-    from ..gait.check import dynamics_residual_mujoco
-    from .build import _append_attempt, gait_path, read_status, status_path
-
-    bd = Path(build_dir)
-    mg = mirror_record(rec)
-    mg.stats["dynamics_residual_mujoco"] = dynamics_residual_mujoco(model, mg)
-    mg.meta["build_warm_from"] = None
-    mg.save(gait_path(bd, rec.vx, -rec.vy))
-    sp = status_path(bd, rec.vx, -rec.vy)
-    n = len(read_status(sp).get("attempts", [])) if sp.exists() else 0
-    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    st = mg.stats
-    _append_attempt(sp, rec.vx, -rec.vy, {
-        "attempt": n + 1, "warm_from": None, "mirrored_from": [rec.vx, rec.vy], "success": True,
-        "status": st.get("status"), "iterations": st.get("iterations"), "objective": st.get("objective"),
-        "seconds": st.get("seconds"), "max_constraint_violation": st.get("max_constraint_violation"),
-        "error": None, "wall_seconds": 0.0, "started": now, "finished": now, "worker": "mirror", **status_extra})
-
-
-def mirror_build_dir(build_dir) -> list[tuple[float, float]]:
-    """Complete a library build by symmetry: for every solved gait at vy > 0 in build_dir, write
-    the mirrored gait at -vy (with a status entry saying so) unless that gait exists already.
-
-    Lets the optimizer solve only vy >= 0 (95 of the 171 gaits); `hzd gaits build` on the full
-    grid then finds the mirrored half solved and assembles the library. Returns the speeds written.
-    """
-    from pathlib import Path
-
-    from ..model.assets import load_model
-    from .build import _flock, gait_path, gait_stem
-
-    bd = Path(build_dir)
-    m = load_model("flat")
-    written = []
-    for gp in sorted(bd.glob("gait_vx*_vy+*.npz")):
-        rec = GaitRecord.load(gp)
-        if rec.vy <= 0:
-            continue
-        with _flock(bd / "locks" / f"{gait_stem(rec.vx, -rec.vy)}.lock"):
-            if gait_path(bd, rec.vx, -rec.vy).exists():
-                continue
-            write_mirror(bd, rec, m)
-        written.append((rec.vx, -rec.vy))
-    return written
-
-
-if __name__ == "__main__":  # python -m hzd_jax.gaitlib.symmetry BUILD_DIR
-    import sys
-
-    for vx, vy in mirror_build_dir(sys.argv[1]):
-        print(f"mirrored -> ({vx:+.2f}, {vy:+.2f})")

@@ -1,6 +1,7 @@
-"""Second pass of a library build: re-solve gaits that continuation left on a worse local optimum.
+"""The polish stage of a library build: re-solve gaits that continuation left on a worse local optimum.
 
-    hzd gaits polish CONFIG [--tol 0.02] [--max-rounds 4] [--tries 2] [--json]
+    hzd gaits build CONFIG      (runs it after the solves when the config has `polish:`)
+    hzd gaits polish CONFIG [--tol 0.02] [--max-rounds 4] [--tries 2] [--json]   (this stage alone)
 
 Continuation (build.py) warm-starts each gait from the solved neighbour nearest to (0, 0).
 Where that neighbour's problem differs in structure, the warm start can land on another branch:
@@ -16,31 +17,27 @@ of the same problem class count: one-domain symmetric gaits at vy = 0 have half 
 two-domain ones). Each outlier is re-solved warm-started from its same-class neighbours (lowest
 objective first, at most `tries`, each neighbour once over all runs); the lowest-objective
 successful solve replaces the gait when it improves the objective by more than `tol` / 10. A
-replaced gait's mirror image (a gait with stats `mirrored_from` it) is rewritten. Rounds repeat
+replaced gait's mirror image (a gait with stats `mirrored_from` it) is rewritten (and, at the start,
+any mirror whose source changed: hzd_jax.gaitbuild.mirror). Rounds repeat
 until no gait changes (a fixed gait changes its neighbours' predictions). Every attempt is
 appended to the gait's status file with `"polish": true` (so a rerun does not retry a source),
 gait files are written atomically, and the library file is assembled at the end as by
-`hzd gaits build`: an interrupted polish resumes by running it again.
+`hzd gaits build`: an interrupted polish resumes by running it again (or the build command).
 """
 
 from __future__ import annotations
 
-import datetime
+import dataclasses
 import os
 import time
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
-
-from .build import (Frontier, _append_attempt, _flock, _open_build_dir, _write_json_atomic, assemble, gait_path,
-                    gait_stem, read_status, resolve_solver, scan, status_path)
-from .config import BuildConfig
-from .record import GaitRecord
-
-
-def _now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+from ..gaitlib.record import GaitRecord
+from .build import (Frontier, _append_attempt, _flock, _now, _open_build_dir, _write_json_atomic, assemble,
+                    build_lock, gait_path, gait_stem, read_status, record_run, resolve_solver, scan, status_path)
+from .config import BuildConfig, PolishConfig, polish_config
+from .mirror import mirror_build_dir, write_mirror
 
 
 def problem_class(rec: GaitRecord):
@@ -73,8 +70,6 @@ def find_outliers(objective: dict, cls: dict, tol: float) -> list[tuple[tuple[in
 
 def _rewrite_mirror(bd: Path, rec: GaitRecord, model) -> bool:
     """Rewrite the mirror image of rec at (vx, -vy) if that gait was made by mirroring rec's gait."""
-    from .symmetry import write_mirror
-
     target = gait_path(bd, rec.vx, -rec.vy)
     if rec.vy == 0 or not target.exists():
         return False
@@ -86,26 +81,48 @@ def _rewrite_mirror(bd: Path, rec: GaitRecord, model) -> bool:
     return True
 
 
-def polish(cfg: BuildConfig, tol: float = 0.02, max_rounds: int = 4, tries: int = 2,
-           progress: Callable[[str], None] | None = None) -> dict:
-    """Re-solve the outlier gaits of a finished (or partial) build of cfg in this process; returns the
-    assembled library's summary plus `polish`: rounds, attempts, replaced gaits (before/after objective)."""
-    from ..model.assets import file_hash, load_model
+def polish(cfg: BuildConfig, tol: float | None = None, max_rounds: int | None = None, tries: int | None = None,
+           progress: Callable[[str], None] | None = None, command: str | None = None) -> dict:
+    """The polish stage alone on a finished (or partial) build of cfg, in this process; returns the
+    assembled library's summary plus `polish` (see polish_gaits). tol / max_rounds / tries override the
+    config's `polish:` entries (else PolishConfig's defaults); command is recorded in the library file."""
+    from ..model.assets import file_hash
 
-    if not (tol > 0 and np.isfinite(tol)):
-        raise ValueError(f"tol: expected a positive relative objective excess, got {tol}")
-    if max_rounds < 1 or tries < 1:
-        raise ValueError(f"max_rounds and tries must be >= 1, got {max_rounds}, {tries}")
-    say = progress or (lambda s: None)
+    t0, started = time.perf_counter(), _now()
+    base = dataclasses.asdict(cfg.polish) if cfg.polish is not None else {}
+    pcfg = polish_config(base, "polish options", "polish", tol=tol, max_rounds=max_rounds, tries=tries)
     model_hash = file_hash()
     bd = cfg.resolved_build_dir
     if not (bd / "build.json").exists():
         raise FileNotFoundError(f"{bd}: no build to polish (run `hzd gaits build {cfg.source or 'CONFIG'}` first)")
     bd = _open_build_dir(cfg, model_hash)
+    with build_lock(bd):
+        fr = Frontier(cfg.vx_axis, cfg.vy_axis, cfg.max_attempts)
+        scan(fr, bd)
+        p = polish_gaits(cfg, bd, fr, pcfg, progress)
+        run = {"command": command, "started": started, "wall_seconds": time.perf_counter() - t0,
+               "solved_before": len(fr.solved), "solved_this_run": 0, "attempts_this_run": p["attempts"],
+               "workers": 1, "executor": "polish", "stages": {"polish": {"wall_seconds": p["wall_seconds"], "attempts": p["attempts"],
+                                     "replaced": len(p["replaced"])}}}
+        record_run(bd, run)
+        summary = assemble(cfg, fr, bd, model_hash, run)
+    summary["polish"] = p
+    return summary
+
+
+def polish_gaits(cfg: BuildConfig, bd: Path, fr: Frontier, pcfg: PolishConfig,
+                 progress: Callable[[str], None] | None = None) -> dict:
+    """Re-solve the outlier gaits of the scanned build fr in build directory bd (the caller holds its
+    build lock), in this process; returns tol, rounds, attempts, replaced gaits (before/after objective),
+    outliers_left, mirrors_resynced and wall_seconds. The library file is not written."""
+    from ..model.assets import load_model
+
+    tol, max_rounds, tries = pcfg.tol, pcfg.max_rounds, pcfg.tries
+    say = progress or (lambda s: None)
+    t0 = time.perf_counter()
+    resynced = mirror_build_dir(bd, cfg.vx_axis, cfg.vy_axis, write_missing=False, progress=say)
     solve = resolve_solver(cfg.solver)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    fr = Frontier(cfg.vx_axis, cfg.vy_axis, cfg.max_attempts)
-    scan(fr, bd)
     objective, cls, mirrored = {}, {}, set()
     for ij in fr.solved:
         rec = GaitRecord.load(gait_path(bd, *fr.speed(ij)))
@@ -114,7 +131,6 @@ def polish(cfg: BuildConfig, tol: float = 0.02, max_rounds: int = 4, tries: int 
             mirrored.add(ij)
     model = load_model("flat")
     replaced, attempts, rounds = [], 0, 0
-    t0 = time.perf_counter()
     for rounds in range(1, max_rounds + 1):
         changed = False
         todo = [o for o in find_outliers(objective, cls, tol) if o[0] not in mirrored]
@@ -159,6 +175,8 @@ def polish(cfg: BuildConfig, tol: float = 0.02, max_rounds: int = 4, tries: int 
                     mine = [a for a in st["attempts"] if a.get("polish") and a.get("warm_from") == warm]
                     mine[-1]["replaced"] = True
                     _write_json_atomic(sp, st)
+                say(f"  ({vx:+.2f}, {vy:+.2f}) replaced: objective {objective[ij]:.4f} -> "
+                    f"{float(rec.stats['objective']):.4f} (warm from {tuple(warm)})")
                 replaced.append({"vx": vx, "vy": vy, "objective_before": objective[ij],
                                  "objective_after": float(rec.stats["objective"]), "warm_from": warm,
                                  "predicted": pred, "mirror_rewritten": _rewrite_mirror(bd, rec, model)})
@@ -171,10 +189,9 @@ def polish(cfg: BuildConfig, tol: float = 0.02, max_rounds: int = 4, tries: int 
             break
     left = [{"vx": fr.speed(ij)[0], "vy": fr.speed(ij)[1], "objective": objective[ij], "predicted": p,
              "excess": e} for ij, p, e in find_outliers(objective, cls, tol)]
-    summary = assemble(cfg, fr, bd, model_hash)
-    summary["polish"] = {"tol": tol, "rounds": rounds, "attempts": attempts, "replaced": replaced,
-                         "outliers_left": left, "wall_seconds": time.perf_counter() - t0}
-    return summary
+    return {"tol": tol, "max_rounds": max_rounds, "tries": tries, "rounds": rounds, "attempts": attempts,
+            "replaced": replaced, "outliers_left": left, "mirrors_resynced": [list(v) for v in resynced],
+            "wall_seconds": time.perf_counter() - t0}
 
 
-__all__ = ["polish", "find_outliers", "problem_class"]
+__all__ = ["polish", "polish_gaits", "find_outliers", "problem_class"]

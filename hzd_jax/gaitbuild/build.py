@@ -1,5 +1,14 @@
 """Building the gait library: continuation over the (vx, vy) grid, in parallel, resumable.
 
+    hzd gaits build CONFIG      (`build`: every stage below, resumable; one command, one library file)
+
+Stages of a build (each one resumes from the build directory):
+    1. solve    continuation over the vy >= 0 half of the grid (config `mirror: true`), else the whole grid
+    2. mirror   (`mirror: true`) the mirror image of every solved vy > 0 gait at -vy (hzd_jax.gaitbuild.mirror)
+    3. fill     continuation over the whole grid: solves what is still unsolved (mirror sources that failed)
+    4. polish   (config `polish:`) re-solve gaits left on a worse local optimum (hzd_jax.gaitbuild.polish)
+    5. assemble one library file, recording the command, code version and wall time of the run
+
 Layout of a build (the build directory, default `<out>.build/`):
 
     build.json                       solver, solver options and model hash the build was started with
@@ -15,8 +24,9 @@ neighbour, then from a cold start, up to `max_attempts` attempts; every attempt 
 its status file. With W workers, W gaits are kept in flight (the ready gaits nearest to (0, 0)).
 
 Each attempt is an idempotent task (`run_task`): it takes the gait's lock, returns at once if
-the gait file already exists, else imports the solver named in the config (inside the worker:
-CasADi objects do not pickle, IPOPT/MUMPS is one solver per process), solves, writes the gait
+the gait file already exists, else resolves the config's solver (`resolve_solver`: the project's
+optimizer hzd_jax.gait.optimize.solve_gait, or a test double named "module:function"; inside the
+worker: CasADi objects do not pickle, IPOPT/MUMPS is one solver per process), solves, writes the gait
 file atomically and appends the attempt to the status file. Resume therefore only scans the
 build directory: a build stopped at any moment (Ctrl-C, kill -9) loses no solved gait and
 solves none twice (workers die with their parent: PR_SET_PDEATHSIG; a stray one still holds
@@ -49,8 +59,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..gaitlib.record import FORMAT_VERSION, GaitFileError, GaitRecord, save_library
 from .config import DEFAULT_OUT, DEFAULT_SOLVER, BuildConfig
-from .record import FORMAT_VERSION, GaitFileError, GaitRecord, save_library
 
 #: Environment of every solver process: one thread per solver.
 PIN_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -80,7 +90,13 @@ def status_path(build_dir: Path, vx: float, vy: float) -> Path:
 
 
 def resolve_solver(dotted: str) -> Callable:
-    """The function named by "package.module:function"."""
+    """The solver of a config: DEFAULT_SOLVER is the project's optimizer (imported here, lazily: it
+    loads CasADi); any other "package.module:function" is imported by name (the injection point of
+    the tests' solver double)."""
+    if dotted == DEFAULT_SOLVER:
+        from ..gait.optimize import solve_gait
+
+        return solve_gait
     mod, _, fn = dotted.partition(":")
     try:
         f = getattr(importlib.import_module(mod), fn)
@@ -405,25 +421,35 @@ class _Ray:
 # the build
 # ----------------------------------------------------------------------------
 def code_version() -> dict:
-    """Package version and git commit of this checkout (dirty: uncommitted changes under hzd_jax/ or models/)."""
+    """Package version, git commit and `git describe --always --dirty --tags` of this checkout (dirty:
+    uncommitted changes under hzd_jax/ or models/), and the sha256 of the hzd_jax sources (every .py file
+    under hzd_jax/, by relative path and content; identifies the code where git is not available)."""
+    import hashlib
     import subprocess
     from importlib import metadata
 
-    root = Path(__file__).resolve().parents[2]
+    pkg_dir = Path(__file__).resolve().parents[1]
+    root = pkg_dir.parent
     try:
         pkg = metadata.version("hzd_jax")
     except metadata.PackageNotFoundError:
         pkg = None
-    commit, dirty = None, None
+    commit, dirty, describe = None, None, None
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                                 timeout=10).stdout.strip() or None
         if commit:
             dirty = bool(subprocess.run(["git", "status", "--porcelain", "--", "hzd_jax", "models"], cwd=root,
                                         capture_output=True, text=True, timeout=10).stdout.strip())
+            describe = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=root,
+                                      capture_output=True, text=True, timeout=10).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         pass
-    return {"package": pkg, "git_commit": commit, "git_dirty": dirty}
+    h = hashlib.sha256()
+    for f in sorted(pkg_dir.rglob("*.py")):
+        h.update(f.relative_to(pkg_dir).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return {"package": pkg, "git_commit": commit, "git_dirty": dirty, "git_describe": describe,
+            "source_sha256": h.hexdigest()}
 
 
 def _check_destination(cfg: BuildConfig) -> None:
@@ -487,7 +513,7 @@ def scan(frontier: Frontier, build_dir: Path) -> int:
 def progress_report(cfg: BuildConfig) -> dict:
     """Read-only state of a build directory (a build may be running): solved, failed so far, in flight
     (gait lock held), attempts, and the distributions of the solved gaits' iterations/seconds/objective."""
-    from .summary import distribution
+    from ..gaitlib.summary import distribution
 
     bd = cfg.resolved_build_dir
     if not bd.exists():
@@ -529,26 +555,9 @@ def _locked(path: Path) -> bool:
         return False
 
 
-def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None = None, use_ray: bool = False,
-          progress: Callable[[str], None] | None = None) -> dict:
-    """Build (or resume) the library of `cfg`; returns the summary (`summary.library_file_summary` of the
-    written library plus this run's wall_seconds, solved_before, solved_this_run, attempts_this_run, workers,
-    executor).
-
-    workers / ray_address override the config's; use_ray=True runs a local Ray runtime.
-    """
-    from hzd_jax.model.assets import file_hash
-
-    workers = cfg.resolved_workers if workers is None else workers
-    ray_address = ray_address or cfg.ray_address
-    if workers < 0:
-        raise ValueError(f"workers: expected an integer >= 0, got {workers}")
-    _check_destination(cfg)
-    resolve_solver(cfg.solver)  # fail fast on a wrong name (the workers import it again)
-    model_hash = file_hash()
-    bd = _open_build_dir(cfg, model_hash)
-    say = progress or (lambda s: None)
-
+@contextlib.contextmanager
+def build_lock(bd: Path):
+    """Exclusive lock of a build directory for one build or polish at a time (released if the holder dies)."""
     import fcntl
 
     lockf = open(bd / ".build.lock", "a")
@@ -556,84 +565,164 @@ def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None 
         fcntl.flock(lockf.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as e:
         lockf.close()
-        raise ValueError(f"{bd}: another build is running on this build directory") from e
-
+        raise ValueError(f"{bd}: another build or polish is running on this build directory") from e
     try:
+        yield
+    finally:
+        lockf.close()
+
+
+def _make_executor(workers: int, ray_address: str | None, use_ray: bool):
+    if ray_address or use_ray:
+        return _Ray(workers, ray_address)
+    return _Inline() if workers == 0 else _Processes(workers)
+
+
+def solve_frontier(fr: Frontier, cfg: BuildConfig, bd: Path, ex, workers: int, say: Callable[[str], None],
+                   label: str = "") -> tuple[int, object]:
+    """Run the continuation over fr's grid until no gait is ready (solved or out of attempts); returns
+    (attempts run, the executor: a new one if a solver process died and broke the pool)."""
+    n_total = len(fr.points)
+    attempts_run = 0
+    in_flight: dict = {}
+    while True:
+        for ij, src in fr.ready([v[0] for v in in_flight.values()])[: max(ex.slots - len(in_flight), 0)]:
+            vx, vy = fr.speed(ij)
+            task = {"vx": vx, "vy": vy, "build_dir": str(bd), "solver": cfg.solver,
+                    "options": cfg.solver_options, "attempt": len(fr.attempts.get(ij, [])) + 1,
+                    "warm_from": None if src is COLD else list(fr.speed(src))}
+            in_flight[ex.submit(task)] = (ij, task)
+        if not in_flight:
+            return attempts_run, ex
+        for h in ex.wait(list(in_flight)):
+            if h not in in_flight:  # dropped with a broken pool below
+                continue
+            ij, task = in_flight.pop(h)
+            vx, vy = fr.speed(ij)
+            try:
+                st = read_status(Path(ex.result(h)))
+                att = st["attempts"][-1] if st.get("attempts") else {"success": False}
+                if gait_path(bd, vx, vy).exists() and not att.get("success"):
+                    att = next(a for a in st["attempts"] if a.get("success"))
+            except BrokenProcessPool as e:  # a solver process died (e.g. a crash in C)
+                lost = [(ij, task)] + list(in_flight.values())
+                for k, t in lost:
+                    a = {"attempt": t["attempt"], "success": False, "warm_from": t["warm_from"],
+                         "error": f"worker pool broke while this gait was in flight: {e}"}
+                    _append_attempt(status_path(bd, *fr.speed(k)), *fr.speed(k), a)
+                    fr.record(k, a)
+                attempts_run += len(lost)
+                say(f"worker pool broke; {len(lost)} gait(s) in flight recorded as failed attempts")
+                ex.close(interrupted=True)
+                ex, in_flight = _Processes(workers), {}
+                break
+            except Exception as e:  # noqa: BLE001 (the task failed outside the solver)
+                att = {"attempt": task["attempt"], "success": False,
+                       "warm_from": task["warm_from"], "error": f"task failed: {type(e).__name__}: {e}"}
+                _append_attempt(status_path(bd, vx, vy), vx, vy, att)
+            attempts_run += 1
+            fr.record(ij, att)
+            src = "cold" if att.get("warm_from") is None else f"warm from {tuple(att['warm_from'])}"
+            say(f"{label}[{len(fr.solved)}/{n_total}] ({vx:+.2f}, {vy:+.2f}) {src}: "
+                f"{'solved' if att.get('success') else 'FAILED'} {att.get('status') or att.get('error')} "
+                f"it={att.get('iterations')} obj={att.get('objective')} t={att.get('seconds')}")
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def build(cfg: BuildConfig, workers: int | None = None, ray_address: str | None = None, use_ray: bool = False,
+          progress: Callable[[str], None] | None = None, command: str | None = None) -> dict:
+    """Build (or resume) the library of `cfg`, every stage (module docstring); returns the summary
+    (`summary.library_file_summary` of the written library plus this run's command, wall_seconds,
+    stages, solved_before, solved_this_run, mirrored_this_run, attempts_this_run, workers, executor, and
+    `polish` when the config polishes).
+
+    workers / ray_address override the config's; use_ray=True runs a local Ray runtime; command (the
+    command line that runs this build) is recorded in the library file.
+    """
+    from hzd_jax.model.assets import file_hash
+
+    t_start = time.perf_counter()
+    started = _now()
+    workers = cfg.resolved_workers if workers is None else workers
+    ray_address = ray_address or cfg.ray_address
+    if workers < 0:
+        raise ValueError(f"workers: expected an integer >= 0, got {workers}")
+    _check_destination(cfg)
+    resolve_solver(cfg.solver)  # fail fast on a wrong name (the workers resolve it again)
+    model_hash = file_hash()
+    bd = _open_build_dir(cfg, model_hash)
+    say = progress or (lambda s: None)
+
+    with build_lock(bd):
         fr = Frontier(cfg.vx_axis, cfg.vy_axis, cfg.max_attempts)
         n_before = scan(fr, bd)
-        n_total = len(fr.points)
-        say(f"build {bd}: {n_before}/{n_total} gaits solved already")
-        if ray_address or use_ray:
-            ex = _Ray(workers, ray_address)
-        elif workers == 0:
-            ex = _Inline()
-        else:
-            ex = _Processes(workers)
-        t0 = time.perf_counter()
-        started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        say(f"build {bd}: {n_before}/{len(fr.points)} gaits solved already")
         load_start = os.getloadavg()[0]  # other work on the machine slows the solves: recorded with the run
-        attempts_run = 0
+        stages: dict = {}
+        attempts_run, mirrored = 0, []
+        ex = _make_executor(workers, ray_address, use_ray)
+        slots, ex_name = ex.slots, ex.name
         interrupted = False
-        in_flight: dict = {}
         try:
-            while True:
-                for ij, src in fr.ready([v[0] for v in in_flight.values()])[: max(ex.slots - len(in_flight), 0)]:
-                    vx, vy = fr.speed(ij)
-                    task = {"vx": vx, "vy": vy, "build_dir": str(bd), "solver": cfg.solver,
-                            "options": cfg.solver_options, "attempt": len(fr.attempts.get(ij, [])) + 1,
-                            "warm_from": None if src is COLD else list(fr.speed(src))}
-                    in_flight[ex.submit(task)] = (ij, task)
-                if not in_flight:
-                    break
-                for h in ex.wait(list(in_flight)):
-                    if h not in in_flight:  # dropped with a broken pool below
-                        continue
-                    ij, task = in_flight.pop(h)
-                    vx, vy = fr.speed(ij)
-                    try:
-                        st = read_status(Path(ex.result(h)))
-                        att = st["attempts"][-1] if st.get("attempts") else {"success": False}
-                        if gait_path(bd, vx, vy).exists() and not att.get("success"):
-                            att = next(a for a in st["attempts"] if a.get("success"))
-                    except BrokenProcessPool as e:  # a solver process died (e.g. a crash in C)
-                        lost = [(ij, task)] + list(in_flight.values())
-                        for k, t in lost:
-                            a = {"attempt": t["attempt"], "success": False, "warm_from": t["warm_from"],
-                                 "error": f"worker pool broke while this gait was in flight: {e}"}
-                            _append_attempt(status_path(bd, *fr.speed(k)), *fr.speed(k), a)
-                            fr.record(k, a)
-                        attempts_run += len(lost)
-                        say(f"worker pool broke; {len(lost)} gait(s) in flight recorded as failed attempts")
-                        ex.close(interrupted=True)
-                        ex, in_flight = _Processes(workers), {}
-                        break
-                    except Exception as e:  # noqa: BLE001 (the task failed outside the solver)
-                        att = {"attempt": task["attempt"], "success": False,
-                               "warm_from": task["warm_from"], "error": f"task failed: {type(e).__name__}: {e}"}
-                        _append_attempt(status_path(bd, vx, vy), vx, vy, att)
-                    attempts_run += 1
-                    fr.record(ij, att)
-                    src = "cold" if att.get("warm_from") is None else f"warm from {tuple(att['warm_from'])}"
-                    say(f"[{len(fr.solved)}/{n_total}] ({vx:+.2f}, {vy:+.2f}) {src}: "
-                        f"{'solved' if att.get('success') else 'FAILED'} {att.get('status') or att.get('error')} "
-                        f"it={att.get('iterations')} obj={att.get('objective')} t={att.get('seconds')}")
+            if cfg.mirror:
+                t = time.perf_counter()
+                half = Frontier(cfg.vx_axis, cfg.vy_axis[cfg.vy_axis >= 0], cfg.max_attempts)
+                scan(half, bd)
+                n, ex = solve_frontier(half, cfg, bd, ex, workers, say, "vy >= 0 ")
+                attempts_run += n
+                stages["solve_half"] = {"wall_seconds": time.perf_counter() - t, "attempts": n,
+                                        "solved": len(half.solved), "count": len(half.points)}
+                t = time.perf_counter()
+                from .mirror import mirror_build_dir
+
+                mirrored = mirror_build_dir(bd, cfg.vx_axis, cfg.vy_axis, progress=say)
+                stages["mirror"] = {"wall_seconds": time.perf_counter() - t, "written": len(mirrored)}
+                fr = Frontier(cfg.vx_axis, cfg.vy_axis, cfg.max_attempts)
+                scan(fr, bd)
+            t = time.perf_counter()
+            n, ex = solve_frontier(fr, cfg, bd, ex, workers, say)
+            attempts_run += n
+            stages["solve"] = {"wall_seconds": time.perf_counter() - t, "attempts": n, "solved": len(fr.solved),
+                               "count": len(fr.points)}
         except KeyboardInterrupt:
             interrupted = True
             raise
         finally:
             ex.close(interrupted=interrupted)
-        wall = time.perf_counter() - t0
-        run = {"started": started, "wall_seconds": wall, "solved_before": n_before,
-               "solved_this_run": len(fr.solved) - n_before, "attempts_this_run": attempts_run,
-               "workers": ex.slots, "executor": ex.name, "host": socket.gethostname(), "cpu_count": os.cpu_count(),
+        polished = None
+        if cfg.polish is not None:
+            from .polish import polish_gaits
+
+            t = time.perf_counter()
+            polished = polish_gaits(cfg, bd, fr, cfg.polish, say)
+            stages["polish"] = {"wall_seconds": time.perf_counter() - t, "attempts": polished["attempts"],
+                                "replaced": len(polished["replaced"])}
+        run = {"command": command, "started": started, "wall_seconds": time.perf_counter() - t_start,
+               "stages": stages, "solved_before": n_before, "solved_this_run": len(fr.solved) - n_before,
+               "mirrored_this_run": len(mirrored), "attempts_this_run": attempts_run, "workers": slots,
+               "executor": ex_name, "host": socket.gethostname(), "cpu_count": os.cpu_count(),
                "load_average_1min": [load_start, os.getloadavg()[0]]}
-        with open(bd / "runs.jsonl", "a") as f:  # one line per completed run (the benchmark sums them)
-            f.write(json.dumps(run) + "\n")
-        summary = assemble(cfg, fr, bd, model_hash)
+        record_run(bd, run)
+        summary = assemble(cfg, fr, bd, model_hash, run)
         summary.update(run)
+        if polished is not None:
+            summary["polish"] = polished
         return summary
-    finally:
-        lockf.close()
+
+
+def record_run(bd: Path, run: dict) -> None:
+    """Append a completed run (build or polish) to the build directory's runs.jsonl (the benchmark and
+    the library file's total wall time sum them)."""
+    with open(bd / "runs.jsonl", "a") as f:
+        f.write(json.dumps(run, default=float) + "\n")
+
+
+def _runs(bd: Path) -> list[dict]:
+    p = bd / "runs.jsonl"
+    return [json.loads(s) for s in p.read_text().splitlines() if s.strip()] if p.exists() else []
 
 
 def _small_meta(meta: dict, limit: int = 2000) -> dict:
@@ -646,8 +735,11 @@ def _small_meta(meta: dict, limit: int = 2000) -> dict:
     return out
 
 
-def assemble(cfg: BuildConfig, fr: Frontier, bd: Path, model_hash: str) -> dict:
-    """Write the library file from the solved gait files; returns its summary."""
+def assemble(cfg: BuildConfig, fr: Frontier, bd: Path, model_hash: str, run: dict | None = None) -> dict:
+    """Write the library file from the solved gait files; returns its summary.
+
+    run: the run that assembles it (command, wall_seconds, stages), recorded as meta build.run next to
+    build.runs (completed runs of this build directory) and build.wall_seconds_all_runs (their sum)."""
     records, gaits = {}, []
     weights = None
     for ij in fr.points:
@@ -674,9 +766,10 @@ def assemble(cfg: BuildConfig, fr: Frontier, bd: Path, model_hash: str) -> dict:
     meta = {"model_hash": model_hash, "code_version": code_version(), "cost_weights": weights,
             "solver": cfg.solver, "solver_options": cfg.solver_options,
             "solver_meta": _small_meta(first.meta) if first is not None else None,
-            "build": {"config": cfg.to_dict(), "gaits": gaits,
-                      "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}}
+            "build": {"config": cfg.to_dict(), "gaits": gaits, "date": _now(), "run": run,
+                      "runs": len(_runs(bd)),
+                      "wall_seconds_all_runs": sum(float(r.get("wall_seconds", 0.0)) for r in _runs(bd))}}
     path = save_library(cfg.out, cfg.vx_axis, cfg.vy_axis, records, meta)
-    from .summary import library_file_summary
+    from ..gaitlib.summary import library_file_summary
 
     return library_file_summary(path)

@@ -4,8 +4,11 @@ from a YAML file and validated (errors name the file, the key and what was expec
     grid:
       vx: [-0.6, 1.2, 0.1]      # [min, max, step] forward speed [m/s]
       vy: [-0.4, 0.4, 0.1]      # [min, max, step] lateral speed [m/s]
-    solver: hzd_jax.gait.optimize:solve_gait   # "module:function", resolved inside each worker
+    solver: hzd_jax.gait.optimize:solve_gait   # the project's optimizer; any other "module:function"
+                                               # is imported by name inside each worker (a test double)
     solver_options: {}          # passed to the solver as `options`
+    mirror: false               # true: solve vy >= 0, mirror it to vy < 0, then solve what is left
+    polish: null                # {tol, max_rounds, tries} (any subset, {} = defaults): re-solve outliers
     out: ../gaits/cassie_library.npz   # library file; relative paths are relative to the config file
     build_dir: null             # per-gait files; default <out>.build
     workers: null               # parallel solver processes; default os.cpu_count(); 0 = in this process
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+#: the name of the project's optimizer (hzd_jax.gait.optimize.solve_gait) in configs, build.json and library files
 DEFAULT_SOLVER = "hzd_jax.gait.optimize:solve_gait"
 #: the shipped library (the same file as hzd_jax.gaitlib.library.default_library_path() in a source tree)
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "gaits" / "cassie_library.npz"
@@ -43,12 +47,26 @@ class GridAxis:
 
 
 @dataclasses.dataclass(frozen=True)
+class PolishConfig:
+    """The polish stage (hzd_jax.gaitbuild.polish): a gait whose objective exceeds its neighbours'
+    prediction by more than `tol` (relative) is re-solved from up to `tries` neighbours per round,
+    for at most `max_rounds` rounds."""
+
+    tol: float = 0.02
+    max_rounds: int = 4
+    tries: int = 2
+
+
+@dataclasses.dataclass(frozen=True)
 class BuildConfig:
     """A library build.
 
     vx, vy: the grid axes [m/s] (default: the paper's 19 x 9 grid, 171 gaits)
     solver: dotted path "module:function" of solve_gait(vx, vy, warm_start, options) -> GaitRecord
     solver_options: options dict passed to every solve (JSON-able)
+    mirror: solve the vy >= 0 half first, write its mirror images at -vy (hzd_jax.gaitbuild.mirror),
+        then solve the grid points still unsolved (those whose mirror source failed)
+    polish: the polish stage run after the solves (None: no polish)
     out: library file path; build_dir: folder of per-gait files and status (default <out>.build)
     workers: number of solver processes (None: os.cpu_count(); 0: solve in this process, serially)
     max_attempts: attempts per gait before it is recorded as failed
@@ -60,6 +78,8 @@ class BuildConfig:
     vy: GridAxis = GridAxis(-0.4, 0.4, 0.1)
     solver: str = DEFAULT_SOLVER
     solver_options: dict = dataclasses.field(default_factory=dict)
+    mirror: bool = False
+    polish: PolishConfig | None = None
     out: Path = DEFAULT_OUT
     build_dir: Path | None = None
     workers: int | None = None
@@ -92,6 +112,8 @@ class BuildConfig:
             "grid": {"vx": [self.vx.min, self.vx.max, self.vx.step], "vy": [self.vy.min, self.vy.max, self.vy.step]},
             "solver": self.solver,
             "solver_options": dict(self.solver_options),
+            "mirror": self.mirror,
+            "polish": dataclasses.asdict(self.polish) if self.polish is not None else None,
             "out": str(self.out),
             "build_dir": str(self.resolved_build_dir),
             "workers": self.workers,
@@ -101,7 +123,7 @@ class BuildConfig:
         }
 
 
-_KEYS = {"grid", "solver", "solver_options", "out", "build_dir", "workers", "max_attempts", "ray_address"}
+_KEYS = {"grid", "solver", "solver_options", "mirror", "polish", "out", "build_dir", "workers", "max_attempts", "ray_address"}
 
 
 def _err(where, key, expected, got) -> ValueError:
@@ -128,6 +150,22 @@ def _dotted(where: str, key: str, v) -> str:
     return v
 
 
+def polish_config(p, where: str = "config", key: str = "polish", **override) -> PolishConfig:
+    """Validate a polish mapping {tol, max_rounds, tries} (missing keys: defaults; `override` entries
+    that are not None replace the mapping's)."""
+    if not isinstance(p, dict) or set(p) - {"tol", "max_rounds", "tries"}:
+        raise _err(where, key, "null or a mapping with keys tol, max_rounds, tries", p)
+    p = {**p, **{k: v for k, v in override.items() if v is not None}}
+    tol = p.get("tol", PolishConfig.tol)
+    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not (np.isfinite(tol) and tol > 0):
+        raise _err(where, f"{key}.tol", "a positive relative objective excess", tol)
+    for k in ("max_rounds", "tries"):
+        v = p.get(k, getattr(PolishConfig, k))
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise _err(where, f"{key}.{k}", "an integer >= 1", v)
+    return PolishConfig(float(tol), p.get("max_rounds", PolishConfig.max_rounds), p.get("tries", PolishConfig.tries))
+
+
 def config_from_dict(d: dict, where: str = "config", base: Path | None = None) -> BuildConfig:
     """Validate a parsed config mapping; relative paths are taken relative to `base`."""
     if not isinstance(d, dict):
@@ -151,6 +189,12 @@ def config_from_dict(d: dict, where: str = "config", base: Path | None = None) -
         if not isinstance(so, dict) or not all(isinstance(k, str) for k in so):
             raise _err(where, "solver_options", "a mapping with string keys", so)
         kw["solver_options"] = dict(so)
+    if "mirror" in d:
+        if not isinstance(d["mirror"], bool):
+            raise _err(where, "mirror", "true or false", d["mirror"])
+        kw["mirror"] = d["mirror"]
+    if "polish" in d and d["polish"] is not None:
+        kw["polish"] = polish_config(d["polish"], where, "polish")
     for key in ("out", "build_dir"):
         if key in d and d[key] is not None:
             if not isinstance(d[key], str) or not d[key]:
