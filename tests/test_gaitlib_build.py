@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from hzd_jax.gaitbuild import build as B
-from hzd_jax.gaitbuild.config import DEFAULT_OUT, BuildConfig, GridAxis, config_from_dict, load_config
+from hzd_jax.gaitbuild.config import DEFAULT_OUT, BuildConfig, GridAxis, PolishConfig, config_from_dict, load_config
 from hzd_jax.gaitlib.record import COEF_SHAPES, GaitFileError, GaitRecord, load_library_arrays
 
 DOUBLE = "tests.test_gaitlib_build:double_solver"
@@ -72,7 +72,8 @@ def double_solver(vx: float, vy: float, warm_start: GaitRecord | None = None,
                      stats={"success": not fail, "status": "Infeasible_Problem_Detected" if fail else "Solve_Succeeded",
                             "iterations": 40 if warm is None else 10 + int(100 * abs(vx) + 50 * abs(vy)),
                             "objective": 1.0 + vx ** 2 + vy ** 2 + bump, "seconds": 0.01, "max_constraint_violation": 1e-9},
-                     meta={"test_double": True, "warm_from": warm, "cost_weights": {"c_u": 1e-4, "c_phi": [20, 1, 30]}},
+                     meta={"test_double": True, "warm_from": warm, "cost_weights": {"c_u": 1e-4, "c_phi": [20, 1, 30]},
+                           "solver_extra": {"lam_nodes": np.zeros((2, n, 9)).tolist()}},  # read by the mirror stage
                      **kw)
     if "log" in o:
         with open(o["log"], "a") as f:
@@ -103,9 +104,25 @@ def test_config_file_round_trip_and_defaults(tmp_path):
     d = BuildConfig()
     assert (len(d.vx_axis), len(d.vy_axis)) == (19, 9) and d.out == DEFAULT_OUT
     assert d.vx_axis[0] == -0.6 and d.vx_axis[-1] == 1.2 and d.vy_axis[0] == -0.4 and d.vy_axis[-1] == 0.4
+    assert (c.mirror, c.polish) == (False, None)
     shipped = load_config(ROOT / "configs" / "gait_library.yaml")
     assert shipped.out == DEFAULT_OUT and shipped.solver == "hzd_jax.gait.optimize:solve_gait"
     assert (len(shipped.vx_axis), len(shipped.vy_axis)) == (19, 9)
+    # one config builds the whole library: half solve, mirror, fill, polish
+    assert shipped.mirror and shipped.polish == PolishConfig(tol=0.02, max_rounds=4, tries=2)
+    p.write_text("mirror: true\npolish: {tries: 3}\n")
+    assert load_config(p).polish == PolishConfig(tries=3) and load_config(p).mirror
+
+
+def test_project_solver_is_imported_directly():
+    """The project's optimizer is the real function, not a name resolved by string; other names are
+    the injection point of test doubles."""
+    from hzd_jax.gait.optimize import solve_gait
+
+    assert B.resolve_solver(B.DEFAULT_SOLVER) is solve_gait
+    assert B.resolve_solver(DOUBLE) is double_solver
+    with pytest.raises(ValueError, match="cannot be imported"):
+        B.resolve_solver("tests.test_gaitlib_build:no_such_solver")
 
 
 @pytest.mark.parametrize("text, key", [
@@ -117,6 +134,10 @@ def test_config_file_round_trip_and_defaults(tmp_path):
     ("max_attempts: 0\n", "max_attempts"),
     ("solver: not_a_path\n", "solver"),
     ("out: lib.zip\n", "out"),
+    ("mirror: 1\n", "mirror"),
+    ("polish: {tol: -0.1}\n", "polish.tol"),
+    ("polish: {tries: 0}\n", "polish.tries"),
+    ("polish: {rounds: 2}\n", "polish"),
     ("speed: 1\n", "speed"),
 ])
 def test_config_errors_name_file_and_key(tmp_path, text, key):
@@ -409,3 +430,129 @@ def test_shipped_library_has_no_objective_outliers():
     obj = {(i, j): float(f[i, j]) for i in range(f.shape[0]) for j in range(f.shape[1])}
     cls = {(i, j): bool(vy[j] == 0.0) for (i, j) in obj}
     assert find_outliers(obj, cls, 0.02) == []
+
+
+# ----------------------------------------------------------------------------- one command: mirror and polish stages
+#: (0.1, 0.1) lands 0.5 above its optimum when warm-started from (0, 0.1) (continuation's choice); only a
+#: warm start from (0.2, 0.1) finds the optimum: the polish stage must replace it and rewrite its mirror.
+_BUMP = [[0.1, 0.1, 0.5, [0.2, 0.1]]]
+
+
+def _library(path) -> tuple[dict, dict]:
+    arrays, meta = load_library_arrays(path)
+    return {k: v for k, v in arrays.items() if not k.startswith("stat_seconds")}, meta
+
+
+def _assert_same_library(a, b):
+    (xa, _), (xb, _) = _library(a), _library(b)
+    assert sorted(xa) == sorted(xb)
+    for k in xa:
+        np.testing.assert_array_equal(xa[k], xb[k], err_msg=k)
+
+
+def test_mirror_build_solves_half_mirrors_and_fills(tmp_path):
+    from hzd_jax.gaitlib.symmetry import mirror_record
+
+    fail = [[0.2, 0.1, "always"]]  # no source for (0.2, -0.1): the fill stage solves it
+    cfg = _cfg(tmp_path, workers=0, mirror=True, solver_options={"fail": fail})
+    s = B.build(cfg, command="hzd gaits build test.yaml")
+    log = _log(tmp_path)
+    assert s["count"] == 12 and s["solved"] == 11 and s["failed"] == [[0.2, 0.1]]
+    half = [e for e in log if e["vy"] >= 0]
+    assert len(half) == 8 + 2 and log[:len(half)] == half  # 7 solved + 3 failed attempts of (0.2, 0.1), first
+    assert [(e["vx"], e["vy"]) for e in log if e["vy"] < 0] == [(0.2, -0.1)]  # the only optimizer solve at vy < 0
+    assert log[-1]["warm"] in ([0.1, -0.1], [0.2, 0.0]) and log[-1]["success"]
+    assert s["mirrored_this_run"] == 3 and s["stages"]["mirror"]["written"] == 3
+    bd = cfg.resolved_build_dir
+    for vx in (-0.1, 0.0, 0.1):
+        src, m = GaitRecord.load(B.gait_path(bd, vx, 0.1)), GaitRecord.load(B.gait_path(bd, vx, -0.1))
+        assert m.stats["mirrored_from"] == [vx, 0.1] and np.isfinite(m.stats["dynamics_residual_mujoco"])
+        for k in COEF_SHAPES:
+            np.testing.assert_array_equal(getattr(m, k), getattr(mirror_record(src), k))
+        (att,) = B.read_status(B.status_path(bd, vx, -0.1))["attempts"]
+        assert att["worker"] == "mirror" and att["mirrored_from"] == [vx, 0.1] and att["success"]
+    # the library file records the command, the code version and the wall time of the run
+    _, meta = load_library_arrays(cfg.out)
+    run = meta["build"]["run"]
+    assert run["command"] == "hzd gaits build test.yaml" and run["wall_seconds"] > 0
+    assert set(run["stages"]) == {"solve_half", "mirror", "solve"}
+    assert meta["build"]["runs"] == 1 and meta["build"]["wall_seconds_all_runs"] == run["wall_seconds"]
+    cv = meta["code_version"]
+    describe = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=ROOT, capture_output=True,
+                              text=True).stdout.strip()
+    assert cv["git_describe"] == describe and len(cv["source_sha256"]) == 64
+    assert cv == B.code_version()
+
+
+def test_one_command_equals_the_four_command_chain(tmp_path):
+    """`build` with mirror and polish gives the library of the old chain: build the vy >= 0 half,
+    mirror the build directory, build the full grid, polish."""
+    one = _cfg(tmp_path / "one", workers=0, mirror=True, polish=PolishConfig(),
+               solver_options={"bump": _BUMP})
+    (tmp_path / "one").mkdir()
+    s = B.build(one)
+    assert [(r["vx"], r["vy"]) for r in s["polish"]["replaced"]] == [(0.1, 0.1)]
+    assert s["polish"]["replaced"][0]["mirror_rewritten"] and s["polish"]["outliers_left"] == []
+    m = GaitRecord.load(B.gait_path(one.resolved_build_dir, 0.1, -0.1))
+    assert abs(m.stats["objective"] - 1.02) < 1e-9 and m.stats["mirrored_from"] == [0.1, 0.1]
+
+    from hzd_jax.gaitbuild.mirror import mirror_build_dir
+    from hzd_jax.gaitbuild.polish import polish
+
+    (tmp_path / "chain").mkdir()
+    full = _cfg(tmp_path / "chain", workers=0, solver_options={"bump": _BUMP})
+    B.build(full.replace(vy=GridAxis(0.0, 0.1, 0.1)))  # writes another library file, same build directory
+    assert len(mirror_build_dir(full.resolved_build_dir)) == 4  # the four vy = 0.1 gaits onto vy = -0.1
+    B.build(full)
+    polish(full)
+    _assert_same_library(one.out, full.out)
+    # the double's solves: 8 (vy >= 0) + 2 polish warm starts of (0.1, 0.1), in both
+    assert len(_log(tmp_path / "one")) == len(_log(tmp_path / "chain")) == 10
+
+
+_STAGE_SCRIPT = """
+import os, signal, sys
+from pathlib import Path
+from hzd_jax.gaitbuild.build import build
+from hzd_jax.gaitbuild.config import BuildConfig, GridAxis, PolishConfig
+kill_at = sys.argv[1] if len(sys.argv) > 1 else None
+
+def progress(m):
+    print(m, flush=True)
+    if kill_at is not None and m.startswith(kill_at):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+cfg = BuildConfig(vx=GridAxis(-0.1, 0.2, 0.1), vy=GridAxis(-0.1, 0.1, 0.1), solver={solver!r},
+                  solver_options={opts!r}, mirror=True, polish=PolishConfig(), out=Path({out!r}), workers=0)
+s = build(cfg, progress=progress)
+print("SOLVED", s["solved"])
+"""
+
+
+@pytest.mark.parametrize("kill_at", ["mirror (", "  (+0.10, +0.10) warm from", "  (+0.10, +0.10) replaced"],
+                         ids=["in-mirror", "in-polish", "after-replace-before-mirror-rewrite"])
+def test_resume_after_kill_in_mirror_and_polish_stages(tmp_path, kill_at):
+    """kill -9 the one-command build at a given point of the mirror or polish stage (the progress line
+    printed right after that point), resume it: the library equals an uninterrupted build's, and no gait
+    is solved twice."""
+    ref = _cfg(tmp_path / "ref", workers=0, mirror=True, polish=PolishConfig(), solver_options={"bump": _BUMP})
+    (tmp_path / "ref").mkdir()
+    B.build(ref)
+    opts = {"log": str(tmp_path / "solves.log"), "bump": _BUMP}
+    script = _STAGE_SCRIPT.format(solver=DOUBLE, opts=opts, out=str(tmp_path / "lib.npz"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", script, kill_at], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == -signal.SIGKILL, r.stdout + r.stderr
+    assert not (tmp_path / "lib.npz").exists()
+    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0 and "SOLVED 12" in r.stdout, r.stdout + r.stderr
+    _assert_same_library(ref.out, tmp_path / "lib.npz")
+    log = [(e["vx"], e["vy"], None if e["warm"] is None else tuple(e["warm"])) for e in _log(tmp_path)]
+    assert sorted(log) == sorted((e["vx"], e["vy"], None if e["warm"] is None else tuple(e["warm"]))
+                                 for e in _log(tmp_path / "ref"))  # the same solves, none twice
+    bd = tmp_path / "lib.npz.build"
+    for g in bd.glob("gait_*.json"):  # one continuation success per gait (polish attempts are extra)
+        atts = json.loads(g.read_text())["attempts"]
+        assert sum(a["success"] and not a.get("polish") and not a.get("replaced") for a in atts) == 1, g

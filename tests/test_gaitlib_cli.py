@@ -46,6 +46,8 @@ def test_build_and_info_json(double_library):
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["count"] == 12 and s["solved"] == 11 and s["failed"] == [[0.2, 0.1]]
     assert "cold" in r.stderr and "converged: 11/12" in r.stdout
+    run = load_library_arrays(d / "lib.npz")[1]["build"]["run"]  # the library records the command that made it
+    assert run["command"] == f"hzd gaits build {d / 'lib.yaml'}" and run["wall_seconds"] > 0
     r = _hzd("gaits", "info", str(d / "lib.npz"), "--json")
     assert r.returncode == 0, r.stderr
     i = json.loads(r.stdout.strip().splitlines()[-1])

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from ..gait.check import dynamics_residual_mujoco
-from ..gaitlib.record import COEF_FIELDS, GaitRecord
+from ..gaitlib.record import COEF_FIELDS, TRAJ_FIELDS, GaitRecord
 from ..gaitlib.symmetry import mirror_record
 from .build import _append_attempt, _flock, _now, gait_path, gait_stem, read_status, status_path
 
@@ -46,12 +46,17 @@ def write_mirror(build_dir, rec: GaitRecord, model, **status_extra) -> GaitRecor
 
 
 def is_mirror_of(target: GaitRecord, rec: GaitRecord) -> bool:
-    """Whether target was written by mirroring rec as it is now (same source speed, same arrays)."""
+    """Whether target was written by mirroring rec as it is now (same source speed, arrays and solver stats)."""
     src = target.stats.get("mirrored_from")
     if src is None or not np.allclose(src, [rec.vx, rec.vy], atol=1e-9, rtol=0):
         return False
     mg = mirror_record(rec)
-    return all(np.array_equal(getattr(mg, k), getattr(target, k)) for k in COEF_FIELDS + ("x0",))
+
+    def stats(r):
+        return {k: v for k, v in r.stats.items() if k != "dynamics_residual_mujoco"}  # computed per mirror
+
+    return stats(mg) == stats(target) and all(
+        np.array_equal(getattr(mg, k), getattr(target, k)) for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS)
 
 
 def mirror_build_dir(build_dir, vx_axis=None, vy_axis=None, write_missing: bool = True,
