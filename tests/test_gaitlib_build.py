@@ -482,6 +482,10 @@ def test_mirror_build_solves_half_mirrors_and_fills(tmp_path):
                               text=True).stdout.strip()
     assert cv["git_describe"] == describe and len(cv["source_sha256"]) == 64
     assert cv == B.code_version()
+    # a second run finds every stage done: no solve, no mirror written; the library counts both runs
+    s2 = B.build(cfg)
+    assert (s2["attempts_this_run"], s2["mirrored_this_run"], len(_log(tmp_path))) == (0, 0, len(log))
+    assert load_library_arrays(cfg.out)[1]["build"]["runs"] == 2
 
 
 def test_one_command_equals_the_four_command_chain(tmp_path):

@@ -57,6 +57,7 @@ def test_build_and_info_json(double_library):
         assert set(i[k]) >= {"median", "p90", "max"} and i[k]["n"] == 11
     assert i["iterations"]["max"] == 40.0  # the double's cold start
     assert i["attempts"]["max"] == 3 and [0.2, 0.1] in i["retried"]
+    assert i["built_by"]["command"] == run["command"] and f"built by: {run['command']}" in r.stdout
 
 
 def test_bad_inputs_are_one_clear_line(tmp_path, capsys):

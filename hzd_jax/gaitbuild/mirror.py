@@ -13,6 +13,7 @@ holds the target gait's lock and is atomic, so the stage resumes by running it a
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Callable
 
@@ -52,8 +53,9 @@ def is_mirror_of(target: GaitRecord, rec: GaitRecord) -> bool:
         return False
     mg = mirror_record(rec)
 
-    def stats(r):
-        return {k: v for k, v in r.stats.items() if k != "dynamics_residual_mujoco"}  # computed per mirror
+    def stats(r):  # as written to the file (NaN equal to NaN); the residual is computed per mirror
+        return json.dumps({k: v for k, v in r.stats.items() if k != "dynamics_residual_mujoco"}, sort_keys=True,
+                          default=float)
 
     return stats(mg) == stats(target) and all(
         np.array_equal(getattr(mg, k), getattr(target, k)) for k in COEF_FIELDS + ("x0",) + TRAJ_FIELDS)

@@ -23,7 +23,8 @@ def distribution(values) -> dict:
 
 def library_file_summary(path: str | Path, model_hash: str | None = None) -> dict:
     """Summary dict of a library file (keys: library, vx, vy, count, solved, failed, iterations,
-    seconds, objective, max_constraint_violation, attempts, model_hash, code_version, cost_weights, ...)."""
+    seconds, objective, max_constraint_violation, attempts, model_hash, code_version, cost_weights,
+    built_by (command, wall time of the run that wrote it and of all the build's runs), ...)."""
     arrays, meta = load_library_arrays(path, model_hash)
     vx, vy = np.asarray(arrays["vx_axis"], float), np.asarray(arrays["vy_axis"], float)
     solved = np.asarray(arrays["solved"], bool)
@@ -39,6 +40,11 @@ def library_file_summary(path: str | Path, model_hash: str | None = None) -> dic
     gaits = (meta.get("build") or {}).get("gaits") or []
     s["attempts"] = distribution([len(g.get("attempts", [])) for g in gaits])
     s["retried"] = [[g["vx"], g["vy"]] for g in gaits if len(g.get("attempts", [])) > 1]
+    b = meta.get("build") or {}
+    run = b.get("run") or {}
+    s["built_by"] = {"command": run.get("command"), "wall_seconds": run.get("wall_seconds"),
+                     "wall_seconds_all_runs": b.get("wall_seconds_all_runs"), "runs": b.get("runs"),
+                     "date": b.get("date")}
     return s
 
 
@@ -56,6 +62,11 @@ def format_summary(s: dict) -> str:
                    ("max_constraint_violation", ".2e"), ("attempts", ".0f")):
         d = s.get(k) or {}
         lines.append(f"  {k:<26}" + "".join(f"{f(d.get(q), fmt):>11}" for q in ("min", "median", "mean", "p90", "max")))
+    bb, cv = s.get("built_by") or {}, s.get("code_version") or {}
+    if bb.get("command") or bb.get("wall_seconds") is not None:
+        lines.append(f"  built by: {bb.get('command') or '-'} ({f(bb.get('wall_seconds'), '.0f')} s; "
+                     f"{f(bb.get('wall_seconds_all_runs'), '.0f')} s over {bb.get('runs')} run(s)), code "
+                     f"{cv.get('git_describe') or cv.get('package')}")
     if s.get("wall_seconds") is not None:
         lines.append(f"  wall time this run: {s['wall_seconds']:.1f} s with {s.get('workers')} worker(s) "
                      f"({s.get('executor')}); solved this run {s.get('solved_this_run')}, "
