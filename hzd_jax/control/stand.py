@@ -19,7 +19,7 @@ import numpy as np
 
 from ..interface import CONTROL_DT, STEP_TIME, ControlInfo, ControllerSpec, FailureRule, Obs
 from ..model import spec
-from ..sim.stand import STAND_KD, STAND_KP
+from ..model.hold import STAND_KD, STAND_KP
 
 #: Height above the keyframe from which `stand` drops the robot [m].
 DROP_HEIGHT = 0.02

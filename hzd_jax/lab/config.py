@@ -161,10 +161,10 @@ class _Strict(BaseModel):
 
 
 class StandControllerConfig(_Strict):
-    """The standing joint PD hold of hzd_jax.sim.stand (keyframe ctrl feedforward + joint PD).
+    """The standing joint PD hold of hzd_jax.control.stand (keyframe ctrl feedforward + joint PD).
 
     kp, kd: joint-side gains per actuated joint (hip roll, hip yaw, hip pitch, knee, foot), both legs
-    [N m/rad], [N m s/rad]; None = hzd_jax.sim.stand.STAND_KP / STAND_KD.
+    [N m/rad], [N m s/rad]; None = hzd_jax.model.hold.STAND_KP / STAND_KD.
     """
 
     kind: Literal["stand"] = "stand"

@@ -1,15 +1,15 @@
-"""The standing PD hold's gains and its NumPy/JAX torque law (used to settle the model's keyframe;
-the standing controller of the rollout engine is hzd_jax.control.stand).
+"""The joint PD hold of the standing robot: motor commands that hold the actuated joints at a
+reference pose (used to settle the standing keyframe; the rollout engine's standing controller is hzd_jax.control.stand).
 
 The PD hold acts on the 10 motors only (springs and tarsus stay passive):
-    tau_joint = Kp (q_ref - q) - Kd qdot,  ctrl = tau_joint / gear  (clipped to the motor limits).
+    tau_joint = Kp (q_ref - q) - Kd qdot,  ctrl = ctrl_ff + tau_joint / gear  (clipped to the motor limits).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..model import spec
+from . import spec
 
 #: Joint-side PD hold gains per actuated joint (hip roll, hip yaw, hip pitch, knee, foot),
 #: [N m/rad] and [N m s/rad].
