@@ -7,7 +7,7 @@ WalkingController.step (all inputs pytrees) and as RealtimeStep (fixed gains and
 the same for jit(vmap(step)) over a batch (cost per robot = time / batch); and,
 for the record of the design choice in control/nominal.py, the kinematics of the
 step done two ways: jax.jacfwd of the scalar tree code vs the geometric assembly
-used by the controller. Results JSON in benchmarks/results/.
+used by the controller. Results JSON in runs/benchmarks/ (docs/benchmarks.md: python3 -m benchmarks.summarize).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def main(argv=None) -> dict:
     ctl = WalkingController(nm, lib.step_time)
     p = Params.default(nm)
     f32 = jnp.float32
-    obs = Obs(jnp.asarray(m.key("stand").qpos, f32), jnp.zeros(m.nv, f32), jnp.asarray(0.1, f32))
+    obs = Obs(jnp.asarray(m.key("stand").qpos, f32), jnp.zeros(m.nv, f32), jnp.asarray(0.1, f32), jnp.zeros(2, f32))
     cs = ctl.init(p, obs)
     res = {"benchmark": "control_step", "environment": environment(), "gait": a.gait}
     res["one_robot"] = time_jit(ctl.step, (p, cs, obs, lib), a.reps, a.blocks)
@@ -101,7 +101,7 @@ def main(argv=None) -> dict:
         for k in ("kinematics_geometric", "kinematics_jacfwd_tree", "mass_matrix_composite", "mass_matrix_jacfwd_rnea", "bias_rnea"):
             print(k, res[k], flush=True)
     day = datetime.date.today().isoformat()
-    out = a.out or f"benchmarks/results/control_step_cpu_{day}.json"
+    out = a.out or f"runs/benchmarks/control_step_cpu_{day}.json"
     write(res, out)
     print("wrote", out)
     return res

@@ -7,7 +7,7 @@ model (kinematics of both stance sides + D qdd + H, as the step computes them), 
 with the foot-placement offset), eq. 20's feedforward (one QR of the augmented matrix), the PD (manifold Jacobian by structured
 elimination + the minimum-norm solve by Gauss-Jordan), the whole step, and one mjx.step of the plant for scale. --trace also runs the
 whole step under jax.profiler with a Perfetto trace and sums device-kernel time by kernel name
-(needs CUPTI; on CPU it lists XLA thunks). Results JSON in benchmarks/results/.
+(needs CUPTI; on CPU it lists XLA thunks). Results JSON in runs/benchmarks/ (docs/benchmarks.md: python3 -m benchmarks.summarize).
 """
 
 from __future__ import annotations
@@ -87,8 +87,8 @@ def main(argv=None) -> dict:
     p1 = Params.default(nm)
     bt = lambda x: jax.tree_util.tree_map(lambda y: jnp.broadcast_to(y, (B,) + y.shape), x)  # noqa: E731
     params = bt(p1)
-    obs = Obs(q, v, jnp.full(B, 0.1, f32))
-    cs = jax.vmap(lambda p, o: ctl.init(p, o))(params, Obs(q, v, jnp.zeros(B, f32)))
+    obs = Obs(q, v, jnp.full(B, 0.1, f32), jnp.zeros((B, 2), f32))
+    cs = jax.vmap(lambda p, o: ctl.init(p, o))(params, Obs(q, v, jnp.zeros(B, f32), jnp.zeros((B, 2), f32)))
     res = {"benchmark": "controller_profile", "environment": environment(), "batch": B, "library": a.library, "parts": {}}
     parts = res["parts"]
 
@@ -139,7 +139,7 @@ def main(argv=None) -> dict:
             res["step_kernels_5_calls"] = _kernel_table(td)
         print(json.dumps(res["step_kernels_5_calls"], indent=1)[:6000], flush=True)
     day = datetime.date.today().isoformat()
-    out = a.out or f"benchmarks/results/controller_profile_{jax.default_backend()}_{day}.json"
+    out = a.out or f"runs/benchmarks/controller_profile_{jax.default_backend()}_{day}.json"
     write(res, out)
     print("wrote", out)
     return res

@@ -96,7 +96,7 @@ def test_contacts_only_feet_and_ground(mj_model):
 
 def test_springs_at_static_deflection(mj_model):
     """The keyframe is at rest: the held robot's velocities stay ~0 (springs already deflected)."""
-    from hzd_jax.sim.stand import pd_hold_ctrl
+    from hzd_jax.model.hold import pd_hold_ctrl
 
     m = mj_model
     d = mujoco.MjData(m)
