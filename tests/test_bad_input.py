@@ -202,7 +202,7 @@ def test_walk_outside_a_single_gait(capsys):
     ("", ["not JSON"]), ("[1, 2]", ["segments"]), ('{"segments": []}', ["segments"]),
     ('{"segments": [{"t": 0, "vx": "a", "vy": 0}]}', ["segments[0].vx"]),
     ('{"segments": [{"t": 1, "vx": 0, "vy": 0}]}', ["segments[0].t"]),
-    ('{"segments": [{"t": 0, "vx": NaN, "vy": 0}]}', ["segments", "nan"]),
+    ('{"segments": [{"t": 0, "vx": NaN, "vy": 0}]}', ["segments[0].vx", "finite"]),
     ('{"segments": [{"t": 0, "vx": 0, "vy": 0}, {"t": 2, "vx": 5, "vy": 0}]}', ["segments", "(5, 0)", "box"]),
 ])
 def test_walk_schedule(capsys, tmp_path, text, needles):
