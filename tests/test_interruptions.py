@@ -94,6 +94,7 @@ def test_sweep_survives_random_kills(tmp_path):
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["rollouts"] == 24 and s["chunks"] == 6
     assert kills >= 3, f"only {kills} of the 6 runs were killed (chunks seen {chunks_seen})"
+    print(f"sweep: {kills} kills, chunks after each: {chunks_seen}")
     a, b = _table(ref), _table(run)
     assert a.keys() == b.keys() and list(b["rollout"]) == list(range(24))  # none lost, none twice
     for k in a:
@@ -154,23 +155,24 @@ def _build_cfg(tmp_path: Path, name: str, opts: dict) -> Path:
 def test_gaits_build_survives_random_kills(tmp_path):
     from hzd_jax.gaitlib.record import COEF_FIELDS, load_library_arrays
 
-    ref = _build_cfg(tmp_path, "ref", {"sleep": 0.05, "log": str(tmp_path / "ref.log")})
+    ref = _build_cfg(tmp_path, "ref", {"sleep": 0.3, "log": str(tmp_path / "ref.log")})
     r = _hzd("gaits", "build", ref, "--json")
     assert r.returncode == 0, r.stderr
-    opts = {"sleep": 0.05, "log": str(tmp_path / "solves.log")}
+    opts = {"sleep": 0.3, "log": str(tmp_path / "solves.log")}  # ~4 s of solves: most kills land mid-build
     cfg = _build_cfg(tmp_path, "lib", opts)
     rng = random.Random(7)
     bd = tmp_path / "lib.npz.build"
     kills, seen = 0, []
-    for _ in range(8):
-        rc, _ = _kill_after(["gaits", "build", cfg], rng.uniform(0.8, 3.0))
+    for _ in range(10):
+        rc, _ = _kill_after(["gaits", "build", cfg], rng.uniform(0.8, 2.5))
         kills += rc == -9
         seen.append(len(list(bd.glob("gait_*.npz"))))
     r = _hzd("gaits", "build", cfg, "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["solved"] == s["count"] == 24
-    assert kills >= 5, f"only {kills} of the 8 builds were killed (gaits seen {seen})"
+    assert kills >= 7, f"only {kills} of the 10 builds were killed (gaits seen {seen})"
+    print(f"gaits build: {kills} kills, gaits after each: {seen}")
     for g in bd.glob("gait_*.json"):  # no gait solved twice: one success per gait
         assert sum(a["success"] for a in json.loads(g.read_text())["attempts"]) == 1, g
     a, _ = load_library_arrays(tmp_path / "ref.npz")
