@@ -46,12 +46,18 @@ def _hzd(*args, timeout=900):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def _kill_after(args, delay: float) -> tuple[int, set[int]]:
-    """Start `hzd args`, kill -9 it after `delay` seconds (or let it end first); (exit code, its children)."""
+def _kill_after(args, delay: float, ready=lambda: True) -> tuple[int, set[int]]:
+    """Start `hzd args`; once ready() holds, kill -9 it after `delay` more seconds (unless it ended
+    first). Returns (exit code, its child processes)."""
     p = subprocess.Popen([sys.executable, "-m", "hzd_jax.cli", *map(str, args)], cwd=ROOT, env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     kids: set[int] = set()
     try:
+        t_start = time.monotonic()
+        while p.poll() is None and not ready():
+            assert time.monotonic() - t_start < 600, "the run never got ready to be killed"
+            kids |= _children(p.pid)
+            time.sleep(0.02)
         t0 = time.monotonic()
         while time.monotonic() - t0 < delay and p.poll() is None:
             kids |= _children(p.pid)
@@ -84,16 +90,30 @@ def test_sweep_survives_random_kills(tmp_path):
     assert r.returncode == 0, r.stderr
     rng = random.Random(24)
     run = tmp_path / "run"
+
+    def n_chunks() -> int:
+        return len(list((run / "chunks").glob("chunk_*"))) if (run / "chunks").exists() else 0
+
+    # kills at random moments: during start-up / compile (a random delay), and inside the chunk loop
+    # (once 1-2 more chunks are written, then a random 0-1.5 s; the first of these at once, so at least
+    # one kill lands between chunks for sure)
     kills, chunks_seen = 0, []
-    for _ in range(6):
-        rc, _ = _kill_after(["sweep", cfg, "--out", run, "--resume", "--no-progress"], rng.uniform(3.0, 25.0))
+    for i in range(6):
+        if n_chunks() >= 6:
+            break
+        if i % 2 == 0:
+            target = min(n_chunks() + rng.randint(1, 2), 5)
+            rc, _ = _kill_after(["sweep", cfg, "--out", run, "--resume", "--no-progress"],
+                                0.0 if i == 0 else rng.uniform(0.0, 1.5), lambda: n_chunks() >= target)
+        else:
+            rc, _ = _kill_after(["sweep", cfg, "--out", run, "--resume", "--no-progress"], rng.uniform(1.0, 20.0))
         kills += rc == -9
-        chunks_seen.append(len(list((run / "chunks").glob("chunk_*"))) if (run / "chunks").exists() else 0)
+        chunks_seen.append(n_chunks())
     r = _hzd("sweep", cfg, "--out", run, "--resume", "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["rollouts"] == 24 and s["chunks"] == 6
-    assert kills >= 3, f"only {kills} of the 6 runs were killed (chunks seen {chunks_seen})"
+    assert kills >= 3 and any(0 < c < 6 for c in chunks_seen), f"{kills} kills, chunks after each {chunks_seen}"
     print(f"sweep: {kills} kills, chunks after each: {chunks_seen}")
     a, b = _table(ref), _table(run)
     assert a.keys() == b.keys() and list(b["rollout"]) == list(range(24))  # none lost, none twice
