@@ -35,7 +35,7 @@ _Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 #: Optax optimizers a config may name: each is called as optax.NAME(learning_rate=schedule, **options).
 OPTIMIZERS = ("adabelief", "adafactor", "adagrad", "adam", "adamax", "adamaxw", "adamw", "amsgrad", "lamb",
-              "lion", "nadam", "nadamw", "novograd", "radam", "rmsprop", "sgd", "sm3", "yogi")
+              "lion", "nadam", "nadamw", "novograd", "radam", "rmsprop", "sgd", "yogi")
 
 #: Per-rollout metrics of `evaluate` and the sign of their weight in the fitness (+ rewarded, - penalized).
 METRIC_SIGN = {"time_frac": +1.0, "survived": +1.0, "vel_rmse": -1.0, "torque_rms": -1.0, "cot": -1.0}
@@ -203,10 +203,19 @@ class ParamFile(_Strict):
 def load_param_file(path: str | Path, where: str | None = None) -> ParamFile:
     """Read and validate a parameter file; errors name `where` (default: the file)."""
     path = Path(path)
-    where = where or str(path)
     if not path.exists():
-        raise ConfigError(f"{where}: parameter file not found: {path}")
-    return _validate(ParamFile, _read(path), where)
+        raise ConfigError(f"{where or path}: parameter file not found: {path}")
+    return _validate(ParamFile, _read_in(path, where), where or str(path))
+
+
+def _read_in(path: Path, where: str | None) -> dict:
+    """_read, its errors prefixed with `where` (the config and key naming the file)."""
+    try:
+        return _read(path)
+    except ConfigError as e:
+        if where is None:
+            raise
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def sweep_content(cfg: TuneConfig, where: str = "<config>") -> dict | None:
@@ -217,7 +226,7 @@ def sweep_content(cfg: TuneConfig, where: str = "<config>") -> dict | None:
     if p is None:
         raise ConfigError(f"{where}: key 'perturbations.sweep': file not found: {cfg.perturbations.sweep} "
                           f"(relative to the working directory or {REPO_ROOT})")
-    return _read(p)
+    return _read_in(p, f"{where}: key 'perturbations.sweep'")
 
 
 def start_file(cfg: TuneConfig, where: str = "<config>") -> ParamFile | None:
@@ -241,7 +250,8 @@ def _as_model(ann, node):
     if typing.get_origin(ann) in (typing.Union, types.UnionType):
         cands = [m for m in (_as_model(a, node) for a in typing.get_args(ann)) if m is not None]
         if isinstance(node, dict) and "kind" in node:
-            cands = [c for c in cands if "kind" in c.model_fields and c.model_fields["kind"].default == node["kind"]] or cands
+            cands = [c for c in cands if "kind" in c.model_fields
+                     and node["kind"] in typing.get_args(c.model_fields["kind"].annotation)] or cands
         return cands[0] if cands else None
     return None
 

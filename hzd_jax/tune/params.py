@@ -50,11 +50,10 @@ class ParamSpace:
         """(..., d) unconstrained z -> (..., d) natural values in [low, high]."""
         s = _sigmoid(z)
         lin = (1.0 - s) * self.low + s * self.high
-        with np.errstate(divide="ignore"):
-            lg = np.exp((1.0 - s) * np.log(np.where(self.log, self.low, 1.0))
-                        + s * np.log(np.where(self.log, self.high, 1.0)))
+        lo_l, hi_l = np.where(self.log, self.low, 1.0), np.where(self.log, self.high, 1.0)
+        lg = lo_l ** (1.0 - s) * hi_l ** s  # exactly low at s = 0 and high at s = 1
         x = np.where(self.log, lg, lin)
-        # the last ulp of float rounding (exp(log low) need not be low); the map itself is onto [low, high]
+        # only the last ulp of float rounding in between; the map itself is onto [low, high]
         return np.minimum(np.maximum(x, self.low), self.high)
 
     def to_z(self, x) -> np.ndarray:

@@ -1,0 +1,398 @@
+"""hzd_jax.tune: the ES estimator on an analytic objective, the tuner on an analytic fake lab
+(recovery from a detuned start, and the same check failing for broken estimators), bounds, resume
+after kill -9, config errors. CPU, seconds."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from hzd_jax.lab.config import ConfigError
+from hzd_jax.tune import TuneError, es, load_config, tune
+from hzd_jax.tune import tuner as tuner_mod
+from hzd_jax.tune.config import from_dict
+from hzd_jax.tune.params import ParamSpace
+from hzd_jax.tune.tuner import read_log
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# ------------------------------------------------------------------ the analytic fake lab
+#: Three parameters as the lab names them, with bounds and scales.
+PARAMS = {"controller.kp_scale": (0.3, 3.0, "log"), "controller.kd_scale": (0.2, 5.0, "log"),
+          "controller.fp_kd[y]": (0.05, 0.5, "linear")}
+#: The hidden optimum, as positions s in [0, 1] of the scaled interval; and the detuned start.
+S_OPT = {"controller.kp_scale": 0.7, "controller.kd_scale": 0.6, "controller.fp_kd[y]": 0.4}
+S_START = {"controller.kp_scale": 0.15, "controller.kd_scale": 0.1, "controller.fp_kd[y]": 0.9}
+WIDTH = 0.25  # distance unit of the fake's survival logit, in scaled units
+
+
+def scaled(name, x):
+    lo, hi, sc = PARAMS[name]
+    x = np.asarray(x, np.float64)
+    return (np.log(x / lo) / np.log(hi / lo)) if sc == "log" else (x - lo) / (hi - lo)
+
+
+def natural(name, s):
+    lo, hi, sc = PARAMS[name]
+    return float(lo * (hi / lo) ** s) if sc == "log" else lo + s * (hi - lo)
+
+
+def distance(cands) -> np.ndarray:
+    """(C,) distance of candidates from the hidden optimum, in units of WIDTH of the scaled space."""
+    return np.sqrt(sum((scaled(n, v) - S_OPT[n]) ** 2 for n, v in cands.items())) / WIDTH
+
+
+def fake_evaluate(candidates, *, seed, n_perturbations, horizon, chaos=0.3):
+    """A robot that survives draw k with probability sigmoid(4 (1.2 - distance) - b_k + noise):
+    b_k ~ N(0, 0.5) the draw's difficulty and u_k ~ U(0, 1) its luck, both from `seed` (common random
+    numbers); noise ~ N(0, chaos) per (candidate, draw) from a hash of the candidate and the seed (the
+    chaotic part of a rollout). time_frac = min(1, p / u_k); vel_rmse grows with the distance."""
+    for n, v in candidates.items():
+        lo, hi, _ = PARAMS[n]
+        assert np.all((v >= lo) & (v <= hi)), (n, v)
+    d = distance(candidates)
+    rng = np.random.default_rng(seed)
+    b = rng.normal(0.0, 0.5, n_perturbations)
+    u = rng.uniform(size=n_perturbations)
+    noise = np.empty((len(d), n_perturbations))
+    for c in range(len(d)):
+        key = np.array([candidates[n][c] for n in sorted(candidates)]).tobytes() + str(seed).encode()
+        noise[c] = np.random.default_rng(int.from_bytes(hashlib.sha256(key).digest()[:8], "little")).normal(
+            0.0, chaos, n_perturbations)
+    p = 1.0 / (1.0 + np.exp(-(4.0 * (1.2 - d[:, None]) - b[None] + noise)))
+    zero = np.zeros_like(p)
+    return {"survived": u[None] < p, "time_frac": np.minimum(1.0, p / u[None]),
+            "vel_rmse": zero + 0.02 + 0.1 * d[:, None], "torque_rms": zero + 10.0, "cot": zero + 0.5}
+
+
+def fake_config(**over) -> dict:
+    """A tune config of the three parameters from the detuned start (20 iterations of 8 pairs x 8 draws)."""
+    cfg = {"name": "fake",
+           "params": {n: {"low": lo, "high": hi, "scale": sc, "start": natural(n, S_START[n])}
+                      for n, (lo, hi, sc) in PARAMS.items()},
+           "objective": {"time_frac": 1.0, "vel_rmse": 1.0},
+           "optimizer": {"name": "adam", "options": {"b1": 0.5}, "learning_rate": 0.5,
+                         "schedule": {"kind": "cosine"}, "pairs": 8, "perturbations": 8, "iterations": 20,
+                         "horizon": 2.0, "sigma": 0.3, "seed": 0},
+           "validation": {"n": 64, "seed": 1000, "every": 5}}
+    for k, v in over.items():
+        sec, _, key = k.partition("__")
+        if key:
+            cfg[sec] = {**cfg[sec], key: v}
+        else:
+            cfg[sec] = v
+    return cfg
+
+
+# ------------------------------------------------------------------ ES estimator
+def test_es_gradient_points_along_the_true_gradient_of_a_quadratic():
+    """F(z) = -(z - z*)' A (z - z*) in 4-D, sigma 0.1 at distance ~0.7: with 128 antithetic pairs the
+    centred-rank estimate has cosine > 0.9 with the true loss gradient 2 A (z - z*) for each of 50 noise
+    seeds (measured: min 0.935 over 200 seeds; 64 pairs: mean 0.978, min 0.879)."""
+    A = np.diag([1.0, 2.0, 0.5, 3.0])
+    z_opt = np.array([0.3, -0.4, 0.5, 0.2])
+    z = np.zeros(4)
+    true = 2.0 * A @ (z - z_opt)
+    cos, raw = [], []
+    for seed in range(50):
+        eps = es.noise(seed, 3, 128, 4)
+        zs = es.population(z, eps, 0.1)
+        f = -np.einsum("ci,ij,cj->c", zs - z_opt, A, zs - z_opt)
+        g = es.loss_gradient(eps, f[:128], f[128:256], 0.1)
+        cos.append(g @ true / np.linalg.norm(g) / np.linalg.norm(true))
+        raw.append(es.loss_gradient(eps, f[:128], f[128:256], 0.1, shaping="none"))
+    assert min(cos) > 0.9, min(cos)
+    # without shaping the estimate is unbiased: (1/n) sum eps eps' grad, mean over 50 x 128 draws
+    np.testing.assert_allclose(np.mean(raw, axis=0), true, rtol=0, atol=0.1 * np.linalg.norm(true))
+
+
+def test_centred_ranks_and_common_structure():
+    r = es.centred_ranks(np.array([3.0, 1.0, 2.0, 2.0]))
+    np.testing.assert_allclose(r, [0.5, -0.5, 0.0, 0.0])  # ties share their mean rank
+    # equal fitness within every pair (e.g. all survive): no gradient
+    eps = es.noise(0, 0, 5, 3)
+    assert np.all(es.loss_gradient(eps, np.ones(5), np.ones(5), 0.2) == 0)
+    # the noise and the training seeds are pure functions of (seed, iteration)
+    np.testing.assert_array_equal(es.noise(7, 4, 5, 3), es.noise(7, 4, 5, 3))
+    assert not np.array_equal(es.noise(7, 4, 5, 3), es.noise(7, 5, 5, 3))
+    assert es.train_seed(7, 4) == es.train_seed(7, 4) != es.train_seed(7, 5)
+
+
+# ------------------------------------------------------------------ the bounded parameterization
+def test_parameterization_maps_onto_the_bounds():
+    space = ParamSpace.from_config(from_dict(fake_config()))
+    x = np.array([[natural(n, s) for n, s in S_START.items()], [natural(n, s) for n, s in S_OPT.items()]])
+    np.testing.assert_allclose(space.to_natural(space.to_z(x)), x, rtol=1e-12)
+    # the scaled position is sigmoid(z): linear or log
+    z = space.to_z(x)
+    np.testing.assert_allclose(1 / (1 + np.exp(-z[0])), list(S_START.values()), rtol=1e-12)
+    ext = space.to_natural(np.array([[-1e6] * 3, [1e6] * 3, [-40.0] * 3, [40.0] * 3]))
+    np.testing.assert_array_equal(ext[0], space.low)
+    np.testing.assert_array_equal(ext[1], space.high)
+    assert np.all(ext >= space.low) and np.all(ext <= space.high)
+    zz = np.linspace(-50, 50, 2001)[:, None].repeat(3, 1)
+    xs = space.to_natural(zz)
+    assert np.all(xs >= space.low) and np.all(xs <= space.high)
+    assert np.all(np.diff(xs, axis=0) >= -4e-16 * xs[1:])  # monotone up to the last ulp
+    with pytest.raises(ValueError, match="controller.kp_scale"):
+        space.to_z(np.array([3.0, 1.0, 0.2]))  # at the bound: no finite z
+
+
+# ------------------------------------------------------------------ the tuner
+def recovered(r) -> bool:
+    """The recovery criterion: the final parameters within 0.25 WIDTH of the hidden optimum (0.06 of each
+    scaled interval) and validation survival up by at least 0.6 from the start."""
+    d = distance({n: np.array([v]) for n, v in r.final_params.items()})[0]
+    return bool(d < 0.25 and r.best_validation["survival"] - r.start_validation["survival"] >= 0.6)
+
+
+def test_tuner_recovers_from_a_detuned_start(tmp_path):
+    """From the detuned start (survival 0 % on the 64 validation draws) 20 iterations of 8 pairs x 8 draws
+    reach the hidden optimum (measured: distance 0.05 WIDTH, validation survival 100 %)."""
+    r = tune(from_dict(fake_config()), fake_evaluate, tmp_path / "t", progress=False)
+    assert r.start_validation["survival"] == 0.0
+    assert recovered(r), (r.final_params, r.best_validation)
+    log = read_log(tmp_path / "t" / "log.parquet")
+    assert list(log["iteration"]) == list(range(21))
+    assert np.isnan(log["val_survival"]).tolist() == [i % 5 != 0 for i in range(21)]
+    assert r.best_iteration in (0, 5, 10, 15, 20)
+    assert r.rollouts == 20 * 17 * 8 + 5 * 64
+    # best_params.json is a parameter file that `start:` accepts, with the best validated parameters
+    best = json.loads((tmp_path / "t" / "best_params.json").read_text())
+    assert best["preset_of"] == "paper" and best["meta"]["iteration"] == r.best_iteration
+    assert best["params"] == pytest.approx(r.best_params)
+    cfg2 = fake_config(start=str(tmp_path / "t" / "best_params.json"))
+    for p in cfg2["params"].values():
+        p.pop("start")
+    from hzd_jax.tune.config import start_values
+
+    assert start_values(from_dict(cfg2))[0] == pytest.approx(r.best_params)
+    for f in ("report.html", "learning_curves.png", "params.png", "config.yaml", "checkpoint.npz"):
+        assert (tmp_path / "t" / f).stat().st_size > 0
+
+
+@pytest.mark.parametrize("broken", ["sign_flipped", "random"])
+def test_broken_estimator_fails_the_recovery_check(tmp_path, monkeypatch, broken):
+    """The same run with the estimate's sign flipped, or replaced by a random vector of the same norm,
+    fails `recovered` (it stays at 0 % / drifts): the recovery test can fail for the right reason."""
+    true = es.loss_gradient
+    rng = np.random.default_rng(5)
+
+    def fake(eps, fp, fm, sigma, shaping="centred_rank"):
+        g = true(eps, fp, fm, sigma, shaping)
+        if broken == "sign_flipped":
+            return -g
+        v = rng.standard_normal(g.shape)
+        return v / np.linalg.norm(v) * np.linalg.norm(g)
+
+    monkeypatch.setattr(tuner_mod.es, "loss_gradient", fake)
+    r = tune(from_dict(fake_config()), fake_evaluate, tmp_path / "t", progress=False)
+    assert not recovered(r), (r.final_params, r.best_validation)
+
+
+def test_iterates_stay_inside_the_bounds_with_a_huge_learning_rate(tmp_path):
+    """sgd with learning rate 1e6: z runs off to +-1e5 and beyond, the natural values sit at the bounds
+    (fake_evaluate asserts every candidate is inside [low, high])."""
+    cfg = from_dict(fake_config(optimizer__name="sgd", optimizer__options={}, optimizer__learning_rate=1e6,
+                                optimizer__iterations=6))
+    tune(cfg, fake_evaluate, tmp_path / "t", progress=False)
+    log = read_log(tmp_path / "t" / "log.parquet")
+    for n, (lo, hi, _) in PARAMS.items():
+        v = log[f"param.{n}"]
+        assert np.all((v >= lo) & (v <= hi)), (n, v)
+        assert np.any((v == lo) | (v == hi))  # it did hit a bound: the test is not vacuous
+
+
+def test_fitness_weights_and_evaluate_checks():
+    cfg = from_dict(fake_config(objective={"time_frac": 2.0, "survived": 1.0, "vel_rmse": 3.0, "torque_rms": 0.5,
+                                           "cot": 4.0}))
+    m = {"time_frac": np.array([[1.0, 0.5]]), "survived": np.array([[1.0, 0.0]]), "vel_rmse": np.array([[0.1, 0.3]]),
+         "torque_rms": np.array([[2.0, 4.0]]), "cot": np.array([[0.5, 0.25]])}
+    want = np.mean([2 * 1.0 + 1 - 3 * 0.1 - 0.5 * 2 - 4 * 0.5, 2 * 0.5 + 0 - 3 * 0.3 - 0.5 * 4 - 4 * 0.25])
+    assert tuner_mod.fitness(m, cfg.objective)[0] == pytest.approx(want)
+    with pytest.raises(TuneError, match=r"'cot' of shape \(1, 3\)"):
+        tuner_mod.check_metrics({**m, "cot": np.zeros((1, 3))}, 1, 2, cfg.objective)
+    with pytest.raises(TuneError, match="non-finite 'vel_rmse'"):
+        tuner_mod.check_metrics({**m, "vel_rmse": np.array([[np.nan, 0.1]])}, 1, 2, cfg.objective)
+    with pytest.raises(TuneError, match="no 'torque_rms'"):
+        tuner_mod.check_metrics({k: v for k, v in m.items() if k != "torque_rms"}, 1, 2, cfg.objective)
+
+
+# ------------------------------------------------------------------ resume
+_VOLATILE = ("seconds", "rollouts_per_s")  # wall-clock columns
+
+
+def _state(d: Path) -> tuple[dict, dict]:
+    log = {k: v for k, v in read_log(d / "log.parquet").items() if k not in _VOLATILE}
+    with np.load(d / "checkpoint.npz") as z:
+        ck = {k: z[k] for k in z.files if k != "meta"}
+        meta = json.loads(str(z["meta"]))
+    meta.pop("elapsed_s")
+    for r in meta["rows"]:
+        for k in _VOLATILE:
+            r.pop(k)
+    ck["meta"] = meta
+    return log, ck
+
+
+_KILLER = textwrap.dedent("""
+    import os, signal, sys
+    sys.path.insert(0, {root!r})
+    from tests.test_tune import fake_evaluate
+    from hzd_jax.tune import load_config, tune
+    calls = [0]
+    def evaluate(candidates, **kw):
+        calls[0] += 1
+        if calls[0] == {kill_at}:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return fake_evaluate(candidates, **kw)
+    tune(load_config({cfg!r}), evaluate, {out!r}, resume=True, progress=False)
+""")
+
+
+def test_resume_after_kill_9_repeats_the_uninterrupted_run(tmp_path):
+    """Kill -9 in a training evaluate (call 4 = iteration 2), resume and kill again in a validation
+    evaluate (call 5 of the second process = the validation of iteration 5), roll the log back by one row
+    (a kill between checkpoint and log), resume to the end: log.parquet and checkpoint.npz equal those
+    of an uninterrupted run exactly (all but the wall-clock columns)."""
+    cfg_file = tmp_path / "tune.yaml"
+    cfg_file.write_text(yaml.safe_dump(fake_config(optimizer__iterations=8, validation__every=5)))
+    tune(load_config(cfg_file), fake_evaluate, tmp_path / "ref", progress=False)
+    out = tmp_path / "run"
+    for kill_at, done in ((4, 2), (5, 5)):
+        code = _KILLER.format(root=str(ROOT), kill_at=kill_at, cfg=str(cfg_file), out=str(out))
+        p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert p.returncode == -9, p.stderr[-2000:]
+        with np.load(out / "checkpoint.npz") as z:
+            assert json.loads(str(z["meta"]))["iteration"] == done  # at most the iteration in flight lost
+    rows = json.loads(str(np.load(out / "checkpoint.npz")["meta"]))["rows"]
+    tuner_mod.write_log(out / "log.parquet", rows[:-1])
+    r = tune(load_config(cfg_file), fake_evaluate, out, resume=True, progress=False)
+    assert r.iterations == 8
+    ref_log, ref_ck = _state(tmp_path / "ref")
+    got_log, got_ck = _state(out)
+    assert ref_log.keys() == got_log.keys()
+    for k in ref_log:
+        np.testing.assert_array_equal(got_log[k], ref_log[k], err_msg=k)
+    assert ref_ck.keys() == got_ck.keys()
+    for k in ref_ck:
+        if k == "meta":
+            assert got_ck[k] == ref_ck[k]
+        else:
+            np.testing.assert_array_equal(got_ck[k], ref_ck[k], err_msg=k)
+    # a finished run resumes to the same result without evaluating anything
+    r2 = tune(load_config(cfg_file), lambda *a, **k: pytest.fail("evaluated"), out, resume=True, progress=False)
+    assert r2.best_params == r.best_params
+
+
+def test_resume_with_a_changed_config_is_refused(tmp_path):
+    out = tmp_path / "t"
+    tune(from_dict(fake_config(optimizer__iterations=2)), fake_evaluate, out, progress=False)
+    with pytest.raises(TuneError, match="not empty; pass --resume"):
+        tune(from_dict(fake_config(optimizer__iterations=2)), fake_evaluate, out, progress=False)
+    with pytest.raises(TuneError) as e:
+        tune(from_dict(fake_config(optimizer__iterations=2, optimizer__learning_rate=0.2)), fake_evaluate, out,
+             resume=True, progress=False, config_path="configs/x.yaml")
+    msg = str(e.value)
+    assert "\n" not in msg and "optimizer.learning_rate" in msg and "resume needs the same config" in msg
+    # a changed start value counts too (it is part of the resolved config)
+    cfg = fake_config(optimizer__iterations=2)
+    cfg["params"]["controller.kp_scale"]["start"] = 0.5
+    with pytest.raises(TuneError, match="resolved.start_values.controller.kp_scale"):
+        tune(from_dict(cfg), fake_evaluate, out, resume=True, progress=False)
+
+
+def test_run_tune_command_prints_a_json_summary(tmp_path, capsys):
+    from hzd_jax.commands.tune import run_tune_command
+
+    cfg_file = tmp_path / "tune.yaml"
+    cfg_file.write_text(yaml.safe_dump(fake_config(optimizer__iterations=3)))
+    assert run_tune_command(cfg_file, tmp_path / "t", resume=False, json_out=True, evaluate=fake_evaluate,
+                            progress=False) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["iterations"] == 3 and set(s["best_params"]) == set(PARAMS)
+    assert Path(s["files"]["best_params"]).exists()
+
+
+# ------------------------------------------------------------------ config errors
+def test_example_config_loads():
+    cfg = load_config(ROOT / "configs" / "tune_robust_cpu.yaml")
+    assert cfg.perturbations.sweep and "controller.kp_scale" in cfg.params
+
+
+def _bad(tmp_path, cfg: dict, name="tune_x.yaml") -> str:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError) as e:
+        load_config(p)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(str(p)), msg
+    return msg
+
+
+def _with_param(**kw) -> dict:
+    cfg = fake_config()
+    cfg["params"] = {**cfg["params"], "controller.kd[pelvis_roll]": kw}
+    return cfg
+
+
+@pytest.mark.parametrize("cfg, key, text", [
+    (_with_param(low=-1, high=2, scale="log"), "params.controller.kd[pelvis_roll].low", "expected a number > 0"),
+    (_with_param(low=2, high=1, scale="linear"), "params.controller.kd[pelvis_roll].high", "expected a number > low"),
+    (_with_param(low=1, high=2, scale="log", start=3), "params.controller.kd[pelvis_roll].start", "strictly inside"),
+    (_with_param(low=1, high=2, scale="cubic"), "params.controller.kd[pelvis_roll].scale", "'log' or 'linear'"),
+    (_with_param(low=1, high=2), "params.controller.kd[pelvis_roll].scale", "Field required"),
+    (_with_param(low=1, high=2, scale="log", step=3), "params.controller.kd[pelvis_roll].step",
+     "unknown key; expected one of ['high', 'low', 'scale', 'start']"),
+    (fake_config(validation__seed=0), "validation.seed", "held out from training"),
+    (fake_config(optimizer__name="adamm"), "optimizer.name", "expected one of"),
+    (fake_config(optimizer__options={"momentumm": 0.9}), "optimizer.options", "does not accept"),
+    (fake_config(optimizer__pairs=0), "optimizer.pairs", "greater than or equal to 1"),
+    (fake_config(optimizer__schedule={"kind": "exponential"}), "optimizer.schedule.decay_rate", "Field required"),
+    (fake_config(optimizer__schedule={"kind": "cosine", "alpha": 2}), "optimizer.schedule.alpha", "less than or equal"),
+    (fake_config(optimizer__schedule={"kind": "cosine", "beta": 2}), "optimizer.schedule.beta",
+     "unknown key; expected one of ['alpha', 'kind']"),
+    (fake_config(objective={"time_frac": 0.0}), "objective", "at least one weight > 0"),
+    (fake_config(objective={"survival": 1.0}), "objective.survival", "unknown key"),
+    (fake_config(perturbations={"sweep": "no/such.yaml"}), "perturbations.sweep", "file not found"),
+    (fake_config(perturbations={"sweep": "configs/walk_robustness_cpu.yaml", "grid": {"push.force": [0]}}),
+     "perturbations.grid", "either sweep or inline"),
+    (fake_config(perturbations={"commands": [[0.0, 0.1, 0.2]]}), "perturbations.commands[0]", "at most 2"),
+    (fake_config(start="no_such_params.json"), "start", "parameter file not found"),
+    (fake_config(validation__every=0), "validation.every", "greater than or equal to 1"),
+    ({**fake_config(), "iterations": 3}, "iterations", "unknown key; expected one of"),
+])
+def test_bad_configs_give_one_line_errors_naming_file_and_key(tmp_path, cfg, key, text):
+    msg = _bad(tmp_path, cfg)
+    assert f"key '{key}'" in msg and text in msg, msg
+
+
+def test_bad_start_files_and_presets(tmp_path):
+    pf = tmp_path / "start.json"
+    pf.write_text(json.dumps({"preset_of": "paper", "params": {"controller.kp_scale": "high"}}))
+    msg = _bad(tmp_path, fake_config(start=str(pf)))
+    assert "key 'start'" in msg and "params.controller.kp_scale" in msg
+    pf.write_text("{not json")
+    assert "could not be parsed" in _bad(tmp_path, fake_config(start=str(pf)))
+    from hzd_jax.tune.config import start_values
+
+    cfg = fake_config(start="stiff")
+    with pytest.raises(ConfigError, match="key 'start': unknown preset 'stiff'"):
+        start_values(from_dict(cfg), where="t.yaml")
+    cfg = fake_config()
+    cfg["params"]["controller.fp_kd[y]"].pop("start")
+    with pytest.raises(ConfigError, match=r"key 'params.controller.fp_kd\[y\].start': preset 'paper' gives no value"):
+        start_values(from_dict(cfg), where="t.yaml")
+    # the lab's presets (a callable) supply it; a value outside the bounds names where it came from
+    assert start_values(from_dict(cfg), presets=lambda name: {"controller.fp_kd[y]": 0.2})[0]["controller.fp_kd[y]"] == 0.2
+    with pytest.raises(ConfigError, match="start value of 'controller.fp_kd.y.' must lie strictly inside"):
+        start_values(from_dict(cfg), presets=lambda name: {"controller.fp_kd[y]": 0.6})
