@@ -4,13 +4,14 @@
 #   hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu --resume
 # Reference: hzd_jax/tune/README.md.
 name: tune_robust_cpu
-start: paper                      # or a parameter file, e.g. runs/tune_x/best_params.json
+start: paper     # the lab's preset (start values of every parameter), or a parameter file, e.g. runs/x/best_params.json
 params:
   controller.kp_scale: {low: 0.5, high: 3.0, scale: log}
   controller.kd_scale: {low: 0.5, high: 4.0, scale: log}
-  controller.kd[pelvis_roll]: {low: 1.0, high: 40.0, scale: log, start: 10.0}   # start given: needs no preset value
-  controller.fp_kp[y]: {low: 0.02, high: 0.3, scale: linear}
-  controller.fp_kd[y]: {low: 0.05, high: 0.5, scale: linear}
+  controller.kd[pelvis_roll]: {low: 3.0, high: 48.0, scale: log}       # N m s per rad; paper 12
+  controller.kd[swing_hip_roll]: {low: 1.0, high: 16.0, scale: log}    # paper 4
+  controller.fp_kp[y]: {low: 0.02, high: 0.3, scale: linear}           # s; paper 0.10
+  controller.fp_kd[y]: {low: 0.05, high: 0.5, scale: linear}           # s; paper 0.20
 perturbations:
   sweep: configs/walk_robustness_cpu.yaml   # its fixed / grid / random axes, drawn with the tuner's seeds
   commands: [[0.0, 0.0], [0.6, 0.0]]        # m/s

@@ -157,7 +157,8 @@ def recovered(r) -> bool:
 
 def test_tuner_recovers_from_a_detuned_start(tmp_path):
     """From the detuned start (survival 0 % on the 64 validation draws) 20 iterations of 8 pairs x 8 draws
-    reach the hidden optimum (measured: distance 0.05 WIDTH, validation survival 100 %)."""
+    reach the hidden optimum (measured: distance 0.04 WIDTH, validation survival 100 %; the sign-flipped
+    and random estimators of the next test end at 4.4 and 3.1 WIDTH with 0 %)."""
     r = tune(from_dict(fake_config()), fake_evaluate, tmp_path / "t", progress=False)
     assert r.start_validation["survival"] == 0.0
     assert recovered(r), (r.final_params, r.best_validation)

@@ -28,6 +28,7 @@ def make_report(out_dir: str | Path) -> dict[str, Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import yaml
+    from matplotlib.ticker import FuncFormatter
 
     from .tuner import atomic_write_bytes, read_log
 
@@ -66,6 +67,8 @@ def make_report(out_dir: str | Path) -> dict[str, Path]:
         ax.axvline(best_it, color="C3", ls=":")
         if p["scale"] == "log":
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.0e}"[0] in "25" else ""))
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("iteration")
         ax.grid(alpha=0.3)
