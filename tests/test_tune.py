@@ -263,7 +263,7 @@ _KILLER = textwrap.dedent("""
 def test_resume_after_kill_9_repeats_the_uninterrupted_run(tmp_path):
     """Kill -9 in a training evaluate (call 4 = iteration 2), resume and kill again in a validation
     evaluate (call 5 of the second process = the validation of iteration 5), roll the log back by one row
-    (a kill between checkpoint and log), resume to the end: log.parquet and checkpoint.npz equal those
+    (a kill between checkpoint and log) and leave a half-written temp file, resume to the end: log.parquet and checkpoint.npz equal those
     of an uninterrupted run exactly (all but the wall-clock columns)."""
     cfg_file = tmp_path / "tune.yaml"
     cfg_file.write_text(yaml.safe_dump(fake_config(optimizer__iterations=8, validation__every=5)))
@@ -277,8 +277,17 @@ def test_resume_after_kill_9_repeats_the_uninterrupted_run(tmp_path):
             assert json.loads(str(z["meta"]))["iteration"] == done  # at most the iteration in flight lost
     rows = json.loads(str(np.load(out / "checkpoint.npz")["meta"]))["rows"]
     tuner_mod.write_log(out / "log.parquet", rows[:-1])
-    r = tune(load_config(cfg_file), fake_evaluate, out, resume=True, progress=False)
+    (out / ".checkpoint.npz.12345.part").write_bytes(b"half a checkpoint")  # a kill inside a write
+    calls = []
+
+    def counting(candidates, **kw):
+        calls.append(kw["seed"])
+        return fake_evaluate(candidates, **kw)
+
+    r = tune(load_config(cfg_file), counting, out, resume=True, progress=False)
     assert r.iterations == 8
+    # it continued from the checkpoint: iteration 5 (training + validation), 6, 7, the final validation
+    assert calls == [es.train_seed(0, 5), 1000, es.train_seed(0, 6), es.train_seed(0, 7), 1000]
     ref_log, ref_ck = _state(tmp_path / "ref")
     got_log, got_ck = _state(out)
     assert ref_log.keys() == got_log.keys()
@@ -290,6 +299,7 @@ def test_resume_after_kill_9_repeats_the_uninterrupted_run(tmp_path):
             assert got_ck[k] == ref_ck[k]
         else:
             np.testing.assert_array_equal(got_ck[k], ref_ck[k], err_msg=k)
+    assert not list(out.glob(".*.part"))
     # a finished run resumes to the same result without evaluating anything
     r2 = tune(load_config(cfg_file), lambda *a, **k: pytest.fail("evaluated"), out, resume=True, progress=False)
     assert r2.best_params == r.best_params

@@ -245,6 +245,8 @@ def tune(config: TuneConfig | str | Path, evaluate: Evaluate, out_dir: str | Pat
             raise TuneError(f"{cfg_file}: the stored config differs from {where} in keys {_diff_keys(old, res_cfg)}; "
                             "resume needs the same config (or another --out)")
     out_dir.mkdir(parents=True, exist_ok=True)
+    for tmp in out_dir.glob(".*.part"):  # half-written files of a killed writer (never read)
+        tmp.unlink(missing_ok=True)
     atomic_write_bytes(cfg_file, _dump_yaml(res_cfg))
 
     opt = build_optimizer(cfg)
