@@ -28,7 +28,6 @@ of (seed, k), so a resumed run repeats an uninterrupted one exactly.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import math
 import os
