@@ -191,10 +191,16 @@ def setup_jax() -> str:
     return jax.config.jax_compilation_cache_dir
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    """Write path atomically (temp file, fsync, os.replace: a kill leaves the old file or the new, never half)."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    tmp.write_bytes(data)
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
     os.replace(tmp, path)
+    return path
 
 
 def atomic_write_json(path: Path, obj) -> None:
