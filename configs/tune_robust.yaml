@@ -1,6 +1,7 @@
 # Robustness tuning, GPU-sized: the output PD gain scales and the foot-placement gains of the paper's
-# controller, trained on every mismatch at once (mass and motor strength both ways, pushes, rough ground,
-# delay, noise) over the library's speeds; 32 pairs x 64 draws x 5 s = 4160 rollouts per iteration.
+# controller, trained on every mismatch at once (mass and motor strength both ways, pushes, springs,
+# friction, delay, noise) on flat ground over the library's speeds (the rough-terrain envelope then
+# judges terrain); 32 pairs x 64 draws x 5 s = 4160 rollouts per iteration.
 #   hzd tune configs/tune_robust.yaml --out runs/tune_robust --resume
 # The tuned set is then judged on held-out draws (configs/walk_robustness_holdout.yaml) and on the envelope
 # (configs/walk_envelope.yaml with controller.params_file = runs/tune_robust/best_params.json).
@@ -15,8 +16,7 @@ params:
   controller.fp_kd[y]: {low: 0.02, high: 0.5, scale: linear}     # s; default 0.20
 perturbations:
   fixed:
-    terrain.kind: rough
-    terrain.wavelength: 0.5   # m
+    terrain.kind: flat
     push.time: 1.5            # s
     push.duration: 0.1        # s
   grid:
@@ -33,8 +33,6 @@ perturbations:
       plant.inertia_scale: {dist: uniform, low: 0.8, high: 1.2}
       plant.spring_scale: {dist: uniform, low: 0.8, high: 1.2}
       plant.friction: {dist: uniform, low: 0.4, high: 1.2}
-      terrain.amplitude: {dist: choice, values: [0.0, 0.01, 0.02, 0.03, 0.04]}
-      terrain.seed: {dist: randint, low: 0, high: 7}
       sensing.qpos_noise: {dist: uniform, low: 0.0, high: 0.002}
       sensing.qvel_noise: {dist: uniform, low: 0.0, high: 0.05}
       sensing.delay: {dist: randint, low: 0, high: 4}
@@ -51,12 +49,12 @@ optimizer:
   schedule: {kind: cosine, alpha: 0.2}
   pairs: 32
   perturbations: 64
-  iterations: 16
+  iterations: 12
   horizon: 5.0
   sigma: 0.3
   seed: 19
 validation:
-  n: 512
+  n: 256
   seed: 1019
   every: 4
   horizon: 10.0

@@ -1,5 +1,5 @@
 # Held-out judge of tuned parameters: configs/tune_robust.yaml's perturbation distribution (every mismatch
-# at once, both ways) drawn with a seed the tuner never used, 10 s per rollout: 15 speeds x 64 = 960 rollouts.
+# at once, both ways, flat ground) drawn with a seed the tuner never used, 10 s per rollout: 15 speeds x 64 = 960 rollouts.
 #   hzd sweep configs/walk_robustness_holdout.yaml --out runs/holdout_paper
 #   hzd sweep configs/walk_robustness_holdout.yaml --out runs/holdout_tuned   (with controller.params_file set)
 #   hzd compare runs/holdout_paper runs/holdout_tuned
@@ -12,8 +12,7 @@ controller:
   kind: walking
   library: gaits/cassie_library.npz
 fixed:
-  terrain.kind: rough
-  terrain.wavelength: 0.5
+  terrain.kind: flat
   push.time: 1.5
   push.duration: 0.1
 grid:
@@ -30,8 +29,6 @@ random:
     plant.inertia_scale: {dist: uniform, low: 0.8, high: 1.2}
     plant.spring_scale: {dist: uniform, low: 0.8, high: 1.2}
     plant.friction: {dist: uniform, low: 0.4, high: 1.2}
-    terrain.amplitude: {dist: choice, values: [0.0, 0.01, 0.02, 0.03, 0.04]}
-    terrain.seed: {dist: randint, low: 0, high: 7}
     sensing.qpos_noise: {dist: uniform, low: 0.0, high: 0.002}
     sensing.qvel_noise: {dist: uniform, low: 0.0, high: 0.05}
     sensing.delay: {dist: randint, low: 0, high: 4}

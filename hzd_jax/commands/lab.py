@@ -28,6 +28,10 @@ def _cmd_sweep(args) -> int:
         from ..lab.config import with_library
 
         cfg = with_library(cfg, args.library, f"{args.config}: --library")
+    if args.params:
+        from ..lab.config import with_params_file
+
+        cfg = with_params_file(cfg, args.params, f"{args.config}: --params")
     s = run_sweep(cfg, args.out, resume=args.resume, progress=not args.no_progress, config_path=str(args.config))
     rate = s["rollouts_per_s"]
     human = (f"{cfg.name}: {s['rollouts']} rollouts, survival {s['survival_rate']:.1%}, causes {s['causes']}, "
@@ -72,6 +76,8 @@ def register(sub) -> None:
     a.add_argument("--library", metavar="PATH",
                    help="gait library or single gait .npz for the walking controller (overrides controller.library; "
                         "relative to the working directory; recorded in RUN_DIR/config.json, so --resume needs it again)")
+    a.add_argument("--params", metavar="FILE", help="parameter file for the walking controller (controller.params_file; "
+                   "e.g. hzd tune's best_params.json)")
     a.add_argument("--no-progress", action="store_true", help="no progress bar")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_sweep)

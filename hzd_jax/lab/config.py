@@ -577,6 +577,17 @@ def with_library(cfg: SweepConfig, path: str | Path, where: str = "--library") -
     return cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"library": value})})
 
 
+def with_params_file(cfg: SweepConfig, path: str | Path, where: str = "--params") -> SweepConfig:
+    """cfg with controller.params_file = path (absolute; checked to exist). Only for the walking controller."""
+    if cfg.controller.kind != "walking":
+        raise ConfigError(f"{where}: a parameter file applies to controller.kind 'walking'; "
+                          f"this config's controller is {cfg.controller.kind!r}")
+    p = Path(path).expanduser().resolve()
+    if not p.is_file():
+        raise ConfigError(f"{where}: parameter file not found: {p}")
+    return cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"params_file": str(p)})})
+
+
 def resolved(cfg: SweepConfig) -> dict:
     """The config with every default filled in (what is stored next to the results). An empty
     `factors` is left out, so run directories written before that key existed still resume."""

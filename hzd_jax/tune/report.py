@@ -31,10 +31,11 @@ def make_report(out_dir: str | Path) -> dict[str, Path]:
     from matplotlib.ticker import FuncFormatter
 
     from ..lab.sweep import atomic_write_bytes
+    from ..lab.sweep import table_path
     from .tuner import read_log
 
     out_dir = Path(out_dir)
-    log = read_log(out_dir / "log.parquet")
+    log = read_log(table_path(out_dir / "log"))
     cfg = yaml.safe_load((out_dir / "config.yaml").read_text())
     best = json.loads((out_dir / "best_params.json").read_text())
     it = log["iteration"]

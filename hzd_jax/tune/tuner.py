@@ -37,7 +37,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from ..lab.sweep import atomic_write_bytes
+from ..lab.sweep import atomic_write_bytes, read_table, table_path, write_table
 
 from . import es
 from .config import METRIC_SIGN, TuneConfig, build_optimizer, load_config, resolved, schedule_of, start_values
@@ -126,21 +126,15 @@ def write_json(path: Path, obj) -> Path:
 
 
 def write_log(path: Path, rows: list[dict]) -> Path:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    cols = {k: [r[k] for r in rows] for k in rows[0]} if rows else {"iteration": []}
-    buf = pa.BufferOutputStream()
-    pq.write_table(pa.table(cols), buf)
-    return atomic_write_bytes(path, buf.getvalue().to_pybytes())
+    """The per-iteration log as a table (hzd_jax.lab.sweep.write_table: Parquet, or .npz without pyarrow)."""
+    cols = {k: np.asarray([r[k] for r in rows]) for k in rows[0]} if rows else {"iteration": np.zeros(0, int)}
+    write_table(path, cols)
+    return path
 
 
 def read_log(path: Path) -> dict[str, np.ndarray]:
-    """log.parquet as column name -> array."""
-    import pyarrow.parquet as pq
-
-    t = pq.read_table(path)
-    return {k: t.column(k).to_numpy() for k in t.column_names}
+    """The log table as column name -> array."""
+    return read_table(path)
 
 
 def _save_checkpoint(path: Path, state: dict, opt_state) -> None:
@@ -221,7 +215,7 @@ def tune(config: TuneConfig | str | Path, evaluate: Evaluate, out_dir: str | Pat
         raise TuneError(f"{where}: key 'validation.seed': {val_cfg.seed} is also the training seed of iteration "
                         f"{seeds.index(val_cfg.seed)}; choose another")
     cfg_file, ckpt_file = out_dir / "config.yaml", out_dir / "checkpoint.npz"
-    log_file, best_file = out_dir / "log.parquet", out_dir / "best_params.json"
+    log_file, best_file = table_path(out_dir / "log"), out_dir / "best_params.json"
     if out_dir.exists() and any(out_dir.iterdir()):
         if not resume:
             raise TuneError(f"tune directory {out_dir} is not empty; pass --resume to continue it or choose another --out")
