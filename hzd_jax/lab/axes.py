@@ -3,7 +3,9 @@
 Every array field of a controller's params dataclass is an axis. A scalar field is
 `controller.<field>`; an element of a vector field is `controller.<field>[<name>]` (names from the
 controller's element names, e.g. `controller.kp[pelvis_roll]`, `controller.fp_kd[y]`) or
-`controller.<field>[<index>]`. The allowed range and unit of a field come from its dataclass
+`controller.<field>[<index>]`; `controller.<field>_scale` scales the whole field (e.g.
+`controller.kd_scale`: every K_d), applied before the element axes (which set absolute values) and
+before the sweep's `gains.kp_scale` / `gains.kd_scale`, which perturb whatever the controller uses. The allowed range and unit of a field come from its dataclass
 field metadata (`{"range": (low, high), "unit": ...}`); fields marked `{"axis": False}` are not
 axes. The default of an axis is the controller's own nominal value: the params dataclass is the
 one source of defaults.
@@ -38,9 +40,14 @@ def check_name(name: str) -> tuple[str, str | None]:
     return m.group(1), m.group(2)
 
 
+#: Allowed range of a `controller.<field>_scale` axis [-].
+SCALE_RANGE = (0.0, 100.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class AxisSpec:
-    """One controller axis: params field, element index (None for a scalar field), allowed closed range, unit."""
+    """One controller axis: params field, element index (None for a scalar field or a whole-field scale),
+    allowed closed range, unit; scale: the axis multiplies the whole field."""
 
     name: str
     field: str
@@ -48,6 +55,7 @@ class AxisSpec:
     low: float
     high: float
     unit: str
+    scale: bool = False
 
     def expected(self) -> str:
         return f"a number in [{self.low:g}, {self.high:g}]"
@@ -92,6 +100,8 @@ class AxisSchema:
     def spec(self, name: str) -> AxisSpec:
         """The AxisSpec of an axis name, else AxisError saying what is expected."""
         field, elem = check_name(name)
+        if field not in self.fields and field.endswith("_scale") and field[:-6] in self.fields and elem is None:
+            return AxisSpec(name, field[:-6], None, *SCALE_RANGE, "-", scale=True)
         if field not in self.fields:
             raise AxisError(f"'{name}': the controller has no parameter {field!r}; expected one of {sorted(self.fields)}")
         lo, hi, unit = self.fields[field]
@@ -160,10 +170,13 @@ def apply_axes(params, schema: AxisSchema, values: dict[str, np.ndarray], n: int
     for f in dataclasses.fields(params):
         a = np.asarray(getattr(params, f.name))
         cols[f.name] = np.repeat(a[None], n, axis=0)  # in the params' own dtype (float32 on the fast path)
-    for name, v in values.items():
-        s = schema.spec(name)
+    specs = {name: schema.spec(name) for name in values}
+    for name in sorted(values, key=lambda k: not specs[k].scale):  # whole-field scales first
+        s, v = specs[name], values[name]
         v = np.asarray(v, np.float64).astype(cols[s.field].dtype)
-        if s.index is None:
+        if s.scale:
+            cols[s.field] = cols[s.field] * v.reshape((n,) + (1,) * (cols[s.field].ndim - 1))
+        elif s.index is None:
             cols[s.field][:] = v.reshape((n,) + (1,) * (cols[s.field].ndim - 1))
         else:
             cols[s.field][:, s.index] = v

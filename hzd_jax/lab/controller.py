@@ -47,11 +47,14 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
 
 
 def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where: str):
-    """params with overrides {Params field or controller axis: value} applied (checked against the schema)."""
+    """params with overrides {Params field or controller axis: value} applied (checked against the schema);
+    whole-field scales (`controller.<field>_scale`) first, then absolute values."""
     import jax.numpy as jnp
 
     cols = {f.name: np.array(getattr(params, f.name)) for f in dataclasses.fields(params)}
-    for name, v in overrides.items():
+    is_scale = lambda k: k not in schema.fields and k.endswith("_scale")  # noqa: E731
+    for name in sorted(overrides, key=lambda k: not is_scale(k)):  # whole-field scales before absolute values
+        v = overrides[name]
         if v is None:
             continue
         try:
@@ -61,7 +64,9 @@ def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where
             else:
                 a = schema.spec(name)
                 val = a.check(v, f"{where}.{name}")
-                if a.index is None:
+                if a.scale:
+                    cols[a.field] = cols[a.field] * np.asarray(val, cols[a.field].dtype)
+                elif a.index is None:
                     cols[a.field][...] = val
                 else:
                     cols[a.field][a.index] = val

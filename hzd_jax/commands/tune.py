@@ -1,0 +1,48 @@
+"""`hzd tune CONFIG --out TUNE_DIR [--resume] [--json]`: gain tuning from the command line.
+
+The same from Python: hzd_jax.tune.tune(config, evaluate, out_dir). The CLI passes the lab's evaluate
+(and its presets); see hzd_jax/tune/README.md.
+"""
+
+from __future__ import annotations
+
+
+def run_tune_command(config_path, out_dir, resume: bool, json_out: bool, evaluate, presets=None,
+                     progress: bool = True) -> int:
+    """Load the config, tune, print a human summary and (json_out) the JSON summary as the last line.
+    Raises ConfigError / TuneError (one-line messages) for the CLI to print."""
+    from ..cli import emit
+    from ..tune import load_config, tune
+
+    cfg = load_config(config_path)
+    r = tune(cfg, evaluate, out_dir, resume=resume, progress=progress, presets=presets, config_path=str(config_path))
+    s = r.summary()
+    sv, bv = r.start_validation, r.best_validation
+    human = (f"{cfg.name}: {r.iterations} iterations, {r.rollouts} rollouts, {r.seconds:.1f} s; validation survival "
+             f"{sv['survival']:.1%} at the start, {bv['survival']:.1%} at the best (iteration {r.best_iteration}; "
+             f"objective {sv['objective']:.4f} -> {bv['objective']:.4f}); best parameters in {r.files['best_params']}, "
+             f"report {r.files['report']}")
+    emit(s, json_out, human)
+    return 0
+
+
+def _cmd_tune(args) -> int:
+    from ..lab.sweep import setup_jax
+    from ..tune import load_config
+    from ..tune.lab_eval import LabEvaluator, lab_presets
+
+    setup_jax()
+    cfg = load_config(args.config)
+    evaluate = LabEvaluator(cfg, str(args.config))
+    return run_tune_command(args.config, args.out, args.resume, args.json, evaluate, presets=lab_presets(),
+                            progress=not args.no_progress)
+
+
+def register(sub) -> None:
+    a = sub.add_parser("tune", help="tune controller parameters for robustness (evolution strategies + optax)")
+    a.add_argument("config", help="tune config (.yaml), e.g. configs/tune_robust_cpu.yaml")
+    a.add_argument("--out", required=True, help="tune directory (config, log, checkpoints, best_params.json, report)")
+    a.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    a.add_argument("--no-progress", action="store_true", help="no progress bar")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_tune)

@@ -1,0 +1,188 @@
+"""The tuner's `evaluate` on the lab: candidates x perturbation draws as one batched rollout-engine call.
+
+    evaluate = LabEvaluator(tune_cfg)
+    metrics = evaluate(candidates, seed=s, n_perturbations=P, horizon=T)   # (C, P) arrays
+
+Perturbation draw i of a call (i < P), all from `seed`: the random axes of the perturbation
+distribution (`perturbations.sweep`'s or the inline `random` section) drawn as a sweep with that seed
+draws them; the grid cells and one-factor-at-a-time cases are cycled (cell i mod n_cells); a
+`commands` list, when given, is cycled the same way (command i mod n_commands) and replaces
+command.vx / vy. Every candidate sees the same P draws (common random numbers) and the same sensor
+noise keys. Candidate values are sweep parameters: `controller.*` axes (hzd_jax.lab.axes), e.g.
+`controller.kd_scale` or `controller.fp_kd[y]`, or any other swept parameter.
+
+The compiled rollout is kept between calls: every call of one (C, P) pads each scene group's batch to
+C x P robots, so a run compiles once per scene group.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+
+from ..lab import config as lab_config
+from ..lab import sweep as lab_sweep
+from ..lab.config import ConfigError, param_spec
+from ..lab.plant import GROUPS
+from ..sim.metrics import finalize
+
+
+def base_sweep(tune_cfg, where: str = "<config>") -> dict:
+    """The sweep-config mapping behind a tune config's perturbations (its sweep file or the inline sections)."""
+    from .config import sweep_content
+
+    content = sweep_content(tune_cfg, where)
+    pert = tune_cfg.perturbations
+    if content is None:
+        content = {k: v for k, v in (("fixed", pert.fixed), ("grid", pert.grid), ("random", pert.random),
+                                     ("factors", pert.factors)) if v}
+        content.setdefault("controller", {"kind": "walking"})
+    return dict(content)
+
+
+class LabEvaluator:
+    """evaluate(candidates, *, seed, n_perturbations, horizon) -> (C, P) metrics, on the rollout engine.
+
+    controller: a ControllerSpec to tune instead of the config's (see hzd_jax.lab.sweep.run_sweep)."""
+
+    def __init__(self, tune_cfg, where: str = "<config>", controller=None):
+        self.tune_cfg, self.where, self.controller = tune_cfg, where, controller
+        base = base_sweep(tune_cfg, where)
+        base.pop("name", None)
+        self.base = base
+        kind = (base.get("controller") or {}).get("kind", "stand")
+        self.names = list(tune_cfg.params)
+        for name in self.names:
+            try:
+                param_spec(name, kind)
+            except KeyError:
+                raise ConfigError(f"{where}: key 'params.{name}': not a sweep parameter; expected one of "
+                                  f"{sorted(lab_config.PARAMS)} or controller.<field>[<element>] / "
+                                  "controller.<field>_scale") from None
+            except ValueError as e:
+                raise ConfigError(f"{where}: key 'params.{name}': {e}") from None
+            for section in ("fixed", "grid", "factors"):
+                if name in (base.get(section) or {}):
+                    raise ConfigError(f"{where}: key 'params.{name}': also set by the perturbations' "
+                                      f"'{section}'; a tuned parameter cannot be perturbed too")
+            if name in ((base.get("random") or {}).get("axes") or {}):
+                raise ConfigError(f"{where}: key 'params.{name}': also drawn by the perturbations' 'random'; "
+                                  "a tuned parameter cannot be perturbed too")
+        self.commands = tune_cfg.perturbations.commands
+        self._groups: dict[tuple, lab_sweep._Group] = {}
+        self.compile_seconds = 0.0
+
+    def _cfg(self, seed: int, n: int, horizon: float, fixed_tuned: dict) -> lab_config.SweepConfig:
+        d = dict(self.base)
+        # nothing is recorded (metrics only); one frame per rollout keeps the config's checks satisfied
+        d.update(name=f"{self.tune_cfg.name}_eval", seed=int(seed), duration=float(horizon), record_hz=1.0 / float(horizon))
+        rnd = dict(d.get("random") or {})
+        if rnd.get("axes"):
+            rnd["n"] = int(n)
+            d["random"] = rnd
+        else:
+            d.pop("random", None)
+        d["fixed"] = {**(d.get("fixed") or {}), **fixed_tuned}
+        if self.commands is not None:
+            d.pop("joystick", None)
+        return lab_config.from_dict(d, f"{self.where} (perturbations)")
+
+    def draws(self, seed: int, n: int, horizon: float, fixed_tuned: dict) -> tuple[lab_config.SweepConfig, list[dict]]:
+        """(the evaluation's sweep config, the n perturbation draws as sample dicts)."""
+        cfg = self._cfg(seed, n, horizon, fixed_tuned)
+        grid_names = list(cfg.grid)
+        cells = list(itertools.product(*(cfg.grid[k] for k in grid_names))) or [()]
+        cases = lab_sweep.cases(cfg)
+        one = cfg.model_copy(update={"grid": {}, "factors": {}})
+        rand = lab_sweep.samples(one)  # the random draws (or one base sample), grid and factors left out
+        out = []
+        for i in range(n):
+            p = dict(rand[i % len(rand)])
+            cell = cells[i % len(cells)]
+            p.update(zip(grid_names, cell))
+            factor, change = cases[(i // len(cells)) % len(cases)]
+            p.update(change)
+            if factor:
+                p["factor"] = factor
+            if self.commands is not None:
+                vx, vy = self.commands[i % len(self.commands)]
+                p["command.vx"], p["command.vy"] = float(vx), float(vy)
+            out.append(p)
+        return cfg, out
+
+    def __call__(self, candidates: dict, *, seed: int, n_perturbations: int, horizon: float) -> dict:
+        names = list(candidates)
+        C = len(next(iter(candidates.values())))
+        P = int(n_perturbations)
+        fixed_tuned = {k: float(np.asarray(candidates[k])[0]) for k in names}
+        cfg, draws = self.draws(seed, P, horizon, fixed_tuned)
+        samples = []
+        for c in range(C):
+            for p in draws:
+                q = dict(p)
+                q.update({k: float(np.asarray(candidates[k])[c]) for k in names})
+                samples.append(q)
+        noise = lab_sweep.seeds(cfg)["noise"]
+        size = C * P
+        cfg_run = cfg.model_copy(update={"chunk_size": size})
+        by_group: dict[str, list[int]] = {}
+        for i, s in enumerate(samples):
+            by_group.setdefault(GROUPS[s["terrain.kind"]], []).append(i)
+        out = {k: np.zeros(size) for k in ("survived", "time_frac", "vel_rmse", "torque_rms", "cot")}
+        for group, rids in by_group.items():
+            key = (group, size, float(horizon))
+            if key not in self._groups:
+                self._groups[key] = lab_sweep._Group(cfg_run, group, record=False, spec=self.controller)
+            g = self._groups[key]
+            g.cfg = cfg_run  # this call's draws (seed, joystick) with the compiled program of its shape
+            padded = rids + [rids[-1]] * (size - len(rids))
+            mx, in_axes, dxb, robot, mass = g.inputs(padded, samples, noise)
+            met, _ = g(mx, in_axes, dxb, robot)
+            self.compile_seconds = sum(x.compile_seconds for x in self._groups.values())
+            n = len(rids)
+            met = {f.name: np.asarray(getattr(met, f.name))[:n] for f in dataclasses.fields(met)}
+            cols = finalize(met, float(horizon), mass[:n])
+            idx = np.asarray(rids)
+            out["survived"][idx] = cols["survived"]
+            out["time_frac"][idx] = cols["t_survived"] / float(horizon)
+            out["vel_rmse"][idx] = cols["vel_rmse"]
+            out["torque_rms"][idx] = cols["tau_rms"]
+            out["cot"][idx] = cols["cot"]
+        res = {k: v.reshape(C, P) for k, v in out.items()}
+        res["survived"] = res["survived"].astype(bool)
+        return res
+
+
+def lab_presets(kind: str = "walking"):
+    """The tuner's preset resolver: preset name -> {sweep parameter: start value} for every walking
+    controller axis (element values of the preset, 1 for whole-field scales) and every PARAMS default."""
+    import jax.numpy as jnp
+
+    from ..control.controller import PRESETS
+
+    def resolve(name: str) -> dict:
+        if name not in PRESETS:
+            raise KeyError(name)
+        from ..control.controller import Params
+        from ..control.nominal import NominalModel
+        from ..lab.controller import apply_overrides
+        from ..model import assets
+
+        schema = lab_config.controller_schema(kind)
+        params = Params.default(NominalModel.from_mjmodel(assets.load_model("flat")), dtype=jnp.float32)
+        params = apply_overrides(params, schema, PRESETS[name], f"preset {name!r}")
+        out = {k: s.default for k, s in lab_config.PARAMS.items() if not s.choices}
+        for axis in schema.names():
+            a = schema.spec(axis)
+            v = np.asarray(getattr(params, a.field))
+            out[axis] = float(v if a.index is None else v[a.index])
+        for f in schema.fields:
+            out[f"controller.{f}_scale"] = 1.0
+        return out
+
+    return resolve
+
+
+__all__ = ["LabEvaluator", "lab_presets", "base_sweep"]
