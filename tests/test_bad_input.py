@@ -486,3 +486,17 @@ def test_coef_shapes_cover_every_field():
     from hzd_jax.gaitlib import record
 
     assert set(COEF_SHAPES) == set(record.COEF_FIELDS)
+
+
+def test_compare_and_tune(capsys, tmp_path):
+    """The subcommands added beside this suite: hzd compare (run directories) and hzd tune (its config)."""
+    half = _half_run(tmp_path)
+    bad(capsys, ["compare", tmp_path / "none", half], tmp_path / "none", "no results")
+    bad(capsys, ["compare", half], "at least two run directories")
+    out = tmp_path / "t"
+    for text, needle in (("", "empty config file"), ("a: 1\na: 2\n", "'a' given twice"), ("bogus: 1\n", "key 'params': Field required")):
+        p = tmp_path / "tune.yaml"
+        p.write_text(text)
+        bad(capsys, ["tune", p, "--out", out], p, needle)
+    bad(capsys, ["tune", tmp_path / "none.yaml", "--out", out], "none.yaml", "not found")
+    assert not out.exists()
