@@ -11,10 +11,11 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "hzd_jax"
 
-#: Layers, lowest first: model -> the interface -> the rollout engine -> the gait-library contract ->
+#: Layers, lowest first: leaf helpers (errors, quiet imports, XLA flags) -> model -> the interface -> the rollout engine -> the gait-library contract ->
 #: gait optimization -> the library build -> control -> lab -> tuning -> commands -> CLI.
 LAYERS = [
-    {"hzd_jax._quiet", "hzd_jax.errors", "hzd_jax.xla_flags", "hzd_jax"},
+    {"hzd_jax._quiet", "hzd_jax.errors", "hzd_jax.xla_flags"},
+    {"hzd_jax.strict_yaml", "hzd_jax"},
     {"hzd_jax.model"},
     {"hzd_jax.interface"},
     {"hzd_jax.sim"},

@@ -11,7 +11,7 @@ def run_tune_command(config_path, out_dir, resume: bool, json_out: bool, evaluat
                      progress: bool = True) -> int:
     """Load the config, tune, print a human summary and (json_out) the JSON summary as the last line.
     Raises ConfigError / TuneError (one-line messages) for the CLI to print."""
-    from ..cli import emit
+    from ._output import emit
     from ..tune import load_config, tune
 
     cfg = load_config(config_path)
