@@ -1,6 +1,6 @@
-# A CPU-sized tuning run: the output PD gain scales and a few elements from the paper's gains, on the
-# perturbations of walk_robustness_cpu.yaml (every mismatch at once, rough ground), validated on 48
-# held-out draws. 8 pairs x 6 draws x 3 s = 102 rollouts per iteration.
+# A CPU-sized cut of configs/tune_robust.yaml: the same perturbation distribution (every mismatch at once,
+# both ways, flat ground), fewer parameters, 4 pairs x 8 draws x 3 s = 72 rollouts per iteration, 8 iterations,
+# validated on 32 held-out draws of 6 s (about 30 min on 2 cores).
 #   hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu --resume
 # Reference: hzd_jax/tune/README.md.
 name: tune_robust_cpu
@@ -8,30 +8,49 @@ start: paper     # the lab's preset (start values of every parameter), or a para
 params:
   controller.kp_scale: {low: 0.5, high: 3.0, scale: log}
   controller.kd_scale: {low: 0.5, high: 4.0, scale: log}
-  controller.kd[pelvis_roll]: {low: 3.0, high: 48.0, scale: log}       # N m s per rad; paper 12
-  controller.kd[swing_hip_roll]: {low: 1.0, high: 16.0, scale: log}    # paper 4
-  controller.fp_kp[y]: {low: 0.02, high: 0.3, scale: linear}           # s; paper 0.10
-  controller.fp_kd[y]: {low: 0.05, high: 0.5, scale: linear}           # s; paper 0.20
+  controller.fp_kp[y]: {low: 0.02, high: 0.4, scale: linear}     # s; default 0.10
+  controller.fp_kd[y]: {low: 0.02, high: 0.5, scale: linear}     # s; default 0.20
 perturbations:
-  sweep: configs/walk_robustness_cpu.yaml   # its fixed / grid / random axes, drawn with the tuner's seeds
-  commands: [[0.0, 0.0], [0.6, 0.0]]        # m/s
+  fixed:
+    terrain.kind: flat
+    push.time: 1.5            # s
+    push.duration: 0.1        # s
+  grid:
+    command.vx: [-0.3, 0.0, 0.3, 0.6, 0.9]
+    command.vy: [-0.2, 0.0, 0.2]
+  random:
+    n: 1
+    axes:
+      push.force: {dist: uniform, low: 0, high: 200}                 # N for 0.1 s (0 .. 20 N s)
+      push.direction: {dist: uniform, low: 0, high: 360}
+      push.phase: {dist: uniform, low: 0.0, high: 0.9}
+      plant.mass_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.motor_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.inertia_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.spring_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.friction: {dist: uniform, low: 0.4, high: 1.2}
+      sensing.qpos_noise: {dist: uniform, low: 0.0, high: 0.002}
+      sensing.qvel_noise: {dist: uniform, low: 0.0, high: 0.05}
+      sensing.delay: {dist: randint, low: 0, high: 4}
 objective:
   time_frac: 1.0      # smooth survival: time survived / horizon
-  survived: 0.0
+  survived: 0.5
   vel_rmse: 0.2       # per m/s of tracking error
   torque_rms: 0.0
   cot: 0.0
 optimizer:
   name: adam
-  learning_rate: 0.2                  # in the scaled space z (logit of the position in [low, high])
-  schedule: {kind: cosine, alpha: 0.1}
-  pairs: 8
-  perturbations: 6
-  iterations: 20
+  learning_rate: 0.3                  # in the scaled space z (logit of the position in [low, high])
+  options: {b1: 0.5}
+  schedule: {kind: cosine, alpha: 0.2}
+  pairs: 4
+  perturbations: 8
+  iterations: 8
   horizon: 3.0                        # s
   sigma: 0.3
   seed: 19
 validation:
-  n: 48
+  n: 32
   seed: 1019
-  every: 5
+  every: 4
+  horizon: 6.0
