@@ -118,13 +118,22 @@ def test_samples_grid_times_random_seeded(tmp_path):
     assert sweep.samples(cfg) == s  # reproducible
     other = load_config(_write(tmp_path, text.replace("seed: 7", "seed: 8"), "d.yaml"))
     assert [p["plant.mass_scale"] for p in sweep.samples(other)] != [p["plant.mass_scale"] for p in s]
-    # chunks: grouped by scene structure, every rollout exactly once, at most chunk_size each
-    chunks = sweep.plan(cfg, s)
-    ids = sorted(r for c in chunks for r in c.rollouts)
-    assert ids == list(range(30))
-    assert all(len(c.rollouts) <= cfg.chunk_size for c in chunks)
-    for c in chunks:
-        assert {("step" if s[r]["terrain.kind"] == "step" else "plane") for r in c.rollouts} == {c.group}
+    # chunks: grouped by scene structure, every rollout exactly once, at most chunk_size each; with
+    # chunk_size: auto (the default), a group in equal chunks of at most the automatic length
+    for size, auto in ((4, 64), ("auto", 64), ("auto", 7)):
+        c2 = cfg.model_copy(update={"chunk_size": size})
+        chunks = sweep.plan(c2, s, auto)
+        ids = sorted(r for c in chunks for r in c.rollouts)
+        assert ids == list(range(30))
+        for c in chunks:
+            assert {("step" if s[r]["terrain.kind"] == "step" else "plane") for r in c.rollouts} == {c.group}
+        for g in {c.group for c in chunks}:
+            lens = [len(c.rollouts) for c in chunks if c.group == g]
+            if size == "auto":
+                n = sum(lens)
+                assert len(lens) == -(-n // auto) and max(lens) - min(lens) <= 1, (auto, lens)
+            else:
+                assert lens == [4] * (len(lens) - 1) + [lens[-1]] and lens[-1] <= 4
 
 
 def test_joystick_schedules(tmp_path):

@@ -304,8 +304,9 @@ class SweepConfig(_Strict):
     name: label of the run.
     seed: the one seed of every random draw (parameters, sensor noise, joystick schedules).
     duration: simulated time per rollout [s].
-    chunk_size: rollouts per batched call (vmap width); a device-memory knob (the random draws do not
-        depend on it; float rounding of a different batch width may).
+    chunk_size: rollouts per chunk (the unit of the result files and of resume), at most; 'auto': as
+        many as fit one batched call (hzd_jax.lab.sweep.plan). A batched call is narrower when the
+        device's free memory holds fewer robots; neither changes a rollout's result.
     record_hz: rate of the stored trajectories of chosen rollouts [Hz] (divides 1000).
     controller: which controller and its static settings.
     failure: failure thresholds.
@@ -322,7 +323,7 @@ class SweepConfig(_Strict):
     name: str = "sweep"
     seed: int = Field(0, ge=0)
     duration: float = Field(4.0, gt=0, le=3600)
-    chunk_size: int = Field(32, ge=1, le=1_000_000)
+    chunk_size: Union[int, str] = "auto"
     record_hz: float = Field(50.0, gt=0, le=1000)
     controller: ControllerConfig = Field(default_factory=StandControllerConfig)
     failure: FailureConfig = Field(default_factory=FailureConfig)
@@ -339,6 +340,13 @@ class SweepConfig(_Strict):
         except pydantic.ValidationError as e:
             raise _config_error(e, data, "SweepConfig") from None
         _semantic_checks(self, "SweepConfig")
+
+    @pydantic.field_validator("chunk_size", mode="before")
+    @classmethod
+    def _chunk_size(cls, v):
+        if v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1_000_000):
+            return v
+        raise ValueError("expected 'auto' or an integer in [1, 1000000]")
 
     def n_cases(self) -> int:
         """One-factor-at-a-time cases: the nominal one plus one per factor value (1 without factors)."""

@@ -13,11 +13,18 @@ RUN_DIR layout:
     trajectories.npz     worst, median and best rollouts' recorded frames
 
 A chunk is finished when its parquet file exists; `resume=True` skips finished
-chunks and runs the rest (the plan is a pure function of the config, so chunks
-and random draws are the same on every run; a resume also needs the same gait
-library file, by sha256, which every row records in `library_hash`). This module
-is the sweep's edge: it jits the batched rollout (one compiled function per scene
-group and chunk size).
+chunks and runs the rest (a resumed run keeps its manifest's chunks; random draws
+are keyed by rollout id, so they are the same on every run; a resume also needs
+the same gait library file, by sha256, which every row records in `library_hash`).
+
+Scale: `chunk_size: auto` chunks a scene group equally into at most CPU_CHUNK
+(CPU) or DEVICE_CHUNK rollouts; a group's batched calls are as wide as its
+longest chunk, or narrower where the free device memory (measured footprint of
+the compiled program) holds fewer robots. Host preparation of the next chunk and
+finishing the last overlap the device work (_Runner); a batch is split over all
+local devices (shard_map over a 1-D mesh 'robots'); RayPool runs chunks on the
+workers of a Ray cluster. This module is the sweep's edge: it jits the batched
+rollout (one compiled function per scene group and batch width).
 """
 
 from __future__ import annotations
@@ -126,22 +133,41 @@ def command_times(cfg: SweepConfig, n_seg: int) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class Chunk:
-    """One batched call: chunk id, scene group, rollout ids (len <= chunk_size; padded when run)."""
+    """One unit of work and of the result files: chunk id, scene group, rollout ids (run in batched calls
+    of the group's batch width, the last one padded)."""
 
     id: int
     group: str
     rollouts: tuple[int, ...]
 
 
-def plan(cfg: SweepConfig, sample_list: list[dict]) -> list[Chunk]:
-    """Chunks grouped by scene structure (one compiled rollout per group), in rollout-id order."""
+#: Chunk length of `chunk_size: auto` on a CPU (wider batches gain nothing on a few cores).
+CPU_CHUNK = 64
+#: Chunk length of `chunk_size: auto` on an accelerator, at most (the closed-loop benchmark's widest batch).
+DEVICE_CHUNK = 16384
+
+
+def auto_chunk() -> int:
+    """The chunk length `chunk_size: auto` aims at on this process's backend (CPU_CHUNK or DEVICE_CHUNK)."""
+    import jax
+
+    return CPU_CHUNK if jax.default_backend() == "cpu" else DEVICE_CHUNK
+
+
+def plan(cfg: SweepConfig, sample_list: list[dict], auto_size: int = CPU_CHUNK) -> list[Chunk]:
+    """Chunks grouped by scene structure (one compiled rollout per group), in rollout-id order:
+    chunk_size rollouts each (the last one shorter), or with `chunk_size: auto` a group's rollouts in
+    equal chunks of at most auto_size."""
     by_group: dict[str, list[int]] = {}
     for i, p in enumerate(sample_list):
         by_group.setdefault(GROUPS[p["terrain.kind"]], []).append(i)
     chunks = []
     for g, ids in by_group.items():
-        for s in range(0, len(ids), cfg.chunk_size):
-            chunks.append(Chunk(len(chunks), g, tuple(ids[s:s + cfg.chunk_size])))
+        if cfg.chunk_size == "auto":
+            parts = np.array_split(np.asarray(ids), -(-len(ids) // max(int(auto_size), 1)))  # lengths differ by <= 1
+        else:
+            parts = [ids[s:s + cfg.chunk_size] for s in range(0, len(ids), cfg.chunk_size)]
+        chunks += [Chunk(len(chunks) + i, g, tuple(int(r) for r in p)) for i, p in enumerate(parts)]
     return chunks
 
 
@@ -284,9 +310,14 @@ class _Group:
         self.dx0 = mjx.put_data(self.m, d)
         self.run = engine.make_rollout(self.m, self.setup, self.ctl.controller)
         self.robot_mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
-        self._fn = None
+        self._fns: dict[int, object] = {}  # batch width -> compiled batched rollout
         self._jax, self._jnp = jax, jnp
         self.compile_seconds = 0.0
+        devs = jax.local_devices()
+        self.n_devices = len(devs)
+        self.mesh = jax.sharding.Mesh(np.array(devs), ("robots",)) if len(devs) > 1 else None
+        self.batch: int | None = None  # lanes of one batched call (choose_batch)
+        self.memory: dict = {}
 
     def _check_axes(self) -> None:
         """The config's controller.* axes against this controller's own params (names and ranges)."""
@@ -305,15 +336,23 @@ class _Group:
             except ValueError as e:
                 raise ConfigError(f"controller {self.ctl.name!r}: {e}") from None
 
-    def inputs(self, rids: list[int], sample_list: list[dict], noise_seed: int):
-        """(mx, in_axes, dx0 batch, RobotInputs batch, masses) for the given rollouts."""
+    def inputs(self, rids: list[int], sample_list: list[dict], noise_seed: int, width: int | None = None,
+               place: bool = True):
+        """(mx, in_axes, dx0 batch, RobotInputs batch, masses) for the given rollouts, padded to width
+        lanes (default len(rids)) with copies of the last one. place: put the batch on the devices
+        (split over them when there are several)."""
         jax, jnp = self._jax, self._jnp
         from ..sim import engine
         from . import plant
         from .axes import apply_axes
 
+        rids = list(rids)
+        width = len(rids) if width is None else int(width)
+        pad = np.minimum(np.arange(width), len(rids) - 1)
+        fields = plant.randomize(self.m, self.group, [sample_list[r] for r in rids])
+        fields = {k: v[pad] for k, v in fields.items()}  # padding lanes: copies, not randomized again
+        rids = [rids[i] for i in pad]
         ps = [sample_list[r] for r in rids]
-        fields = plant.randomize(self.m, self.group, ps)
         mx, in_axes = plant.batched_model(self.m, fields)
         if self.randomize is not None:
             mx, in_axes = plant.merge_randomized(mx, in_axes, self.randomize, rids, noise_seed)
@@ -337,6 +376,8 @@ class _Group:
             push_phase=jnp.asarray(col("push.phase")), push_duration=jnp.asarray(col("push.duration")),
             qpos_noise=jnp.asarray(col("sensing.qpos_noise")), qvel_noise=jnp.asarray(col("sensing.qvel_noise")),
             delay=jnp.asarray(col("sensing.delay").astype(np.int32)), mass=jnp.asarray(mass), key=keys)
+        if place and self.mesh is not None:
+            mx, dxb, robot = jax.device_put((mx, dxb, robot), self._shardings(mx, in_axes))
         return mx, in_axes, dxb, robot, mass
 
     def initial_states(self, ps: list[dict], commands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -358,13 +399,105 @@ class _Group:
             vs.append(cache[key][1])
         return plant.initial_qpos(self.m, ps, np.stack(qs)), np.stack(vs)
 
-    def __call__(self, mx, in_axes, dxb, robot):
+    # ---- devices, compiling, the batch width
+    def _specs(self, mx, in_axes):
+        """PartitionSpecs of (mx, dx0 batch, robot batch): batched leaves split over the devices' axis
+        'robots', the model's shared fields replicated."""
+        from jax.sharding import PartitionSpec as P
+
+        leaves, tree = self._jax.tree_util.tree_flatten(mx)
+        axes = tree.flatten_up_to(in_axes)
+        return tree.unflatten([P() if a is None else P("robots") for a in axes]), P("robots"), P("robots")
+
+    def _shardings(self, mx, in_axes):
+        from jax.sharding import NamedSharding
+
+        return self._jax.tree_util.tree_map(lambda p: NamedSharding(self.mesh, p), self._specs(mx, in_axes))
+
+    def abstract_inputs(self, width: int, sample_list: list[dict], noise_seed: int, rid: int):
+        """(mx, in_axes, dx0 batch, robot batch) as jax.ShapeDtypeStructs of a width-lane batch (from the
+        inputs of rollout rid alone): compiling needs no prepared batch."""
         jax = self._jax
-        if self._fn is None:
+        mx, in_axes, dxb, robot, _ = self.inputs([rid], sample_list, noise_seed, place=False)
+        shard = self._shardings(mx, in_axes) if self.mesh is not None else (None, None, None)
+
+        def grow(tree, axes, sh):
+            leaves, td = jax.tree_util.tree_flatten(tree)
+            ax = td.flatten_up_to(axes) if axes is not None else [0] * len(leaves)
+            shs = td.flatten_up_to(sh) if sh is not None else [None] * len(leaves)
+            return td.unflatten([jax.ShapeDtypeStruct(((width,) + x.shape[1:]) if a is not None else x.shape,
+                                                      x.dtype, sharding=h, weak_type=getattr(x, "weak_type", False))
+                                 for x, a, h in zip(leaves, ax, shs)])
+
+        return grow(mx, in_axes, shard[0]), in_axes, grow(dxb, None, shard[1]), grow(robot, None, shard[2])
+
+    def compiled(self, mx, in_axes, dxb, robot):
+        """The compiled batched rollout for the batch width of these inputs (arrays or ShapeDtypeStructs);
+        one per width, from the persistent compilation cache when it has it."""
+        jax = self._jax
+        width = jax.tree_util.tree_leaves(robot)[0].shape[0]
+        if width not in self._fns:
             t0 = time.perf_counter()
-            self._fn = jax.jit(jax.vmap(self.run, in_axes=(in_axes, 0, 0))).lower(mx, dxb, robot).compile()
-            self.compile_seconds = time.perf_counter() - t0
-        return jax.block_until_ready(self._fn(mx, dxb, robot))
+            fn = jax.vmap(self.run, in_axes=(in_axes, 0, 0))
+            if self.mesh is not None:
+                from jax.sharding import PartitionSpec as P
+
+                fn = jax.shard_map(fn, mesh=self.mesh, in_specs=self._specs(mx, in_axes), out_specs=P("robots"),
+                                   check_vma=False)
+            self._fns[width] = jax.jit(fn).lower(mx, dxb, robot).compile()
+            self.compile_seconds += time.perf_counter() - t0
+        return self._fns[width]
+
+    def choose_batch(self, longest: int, sample_list: list[dict], noise_seed: int, rid: int) -> int:
+        """Set and return self.batch, the lanes of one batched call: the longest chunk's length (rounded
+        up to a multiple of the device count), or fewer when the device's free memory (free_memory() x
+        MEMORY_FRACTION) holds fewer robots, by the footprint of the program compiled at that width
+        (memory_analysis: temporaries + twice inputs and outputs, two batches being in flight)."""
+        nd = self.n_devices
+        up = lambda b: -(-int(b) // nd) * nd  # noqa: E731
+        width = up(longest)
+        prog = self.compiled(*self.abstract_inputs(width, sample_list, noise_seed, rid))
+        need = footprint(prog)
+        per_robot = need / (width // nd)
+        budget = int(free_memory() * MEMORY_FRACTION)
+        fit = max(int(budget // per_robot), 1) * nd
+        if fit < width:
+            width = up(-(-longest // -(-longest // fit)))  # equal calls of at most `fit`
+            self.compiled(*self.abstract_inputs(width, sample_list, noise_seed, rid))
+        self.batch = width
+        self.memory = {"batch": width, "devices": nd, "bytes_per_robot": int(per_robot), "budget_bytes": budget,
+                       "probe_width": up(longest), "probe_bytes": int(need)}
+        return width
+
+    def dispatch(self, mx, in_axes, dxb, robot):
+        """(Metrics, frames) of a prepared batch, without waiting (JAX dispatch is asynchronous on an accelerator)."""
+        return self.compiled(mx, in_axes, dxb, robot)(mx, dxb, robot)
+
+    def __call__(self, mx, in_axes, dxb, robot):
+        return self._jax.block_until_ready(self.dispatch(mx, in_axes, dxb, robot))
+
+
+#: Share of a device's free memory one batched call may plan for (the rest: XLA's own workspace).
+MEMORY_FRACTION = 0.8
+
+
+def footprint(compiled) -> int:
+    """Device bytes a compiled batched rollout needs with two batches in flight (the next one's inputs
+    and the last one's outputs are alive while it runs): temp + 2 x (arguments + outputs - aliased)."""
+    m = compiled.memory_analysis()
+    return int(m.temp_size_in_bytes + 2 * (m.argument_size_in_bytes + m.output_size_in_bytes - m.alias_size_in_bytes))
+
+
+def free_memory() -> int:
+    """Free memory of a local device [bytes]: bytes_limit - bytes_in_use on an accelerator (the smallest
+    over the local devices), else the host's available RAM shared by the CPU devices."""
+    import jax
+
+    devs = jax.local_devices()
+    stats = [d.memory_stats() or {} for d in devs]
+    if all("bytes_limit" in st for st in stats):
+        return min(int(st["bytes_limit"] - st.get("bytes_in_use", 0)) for st in stats)
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // len(devs)
 
 
 def _chunk_path(run_dir: Path, cid: int, kind: str) -> Path:
@@ -380,18 +513,14 @@ def _candidates(score: np.ndarray) -> np.ndarray:
     return np.unique(np.concatenate([[order[0], order[-1]], med]))
 
 
-def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepConfig, run_dir: Path,
-              noise_seed: int) -> dict:
-    """Run one chunk (padded to chunk_size with copies of its last rollout) and write its files."""
+def _chunk_table(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepConfig, met: dict,
+                 mass: np.ndarray) -> dict:
+    """The results table of a chunk (one row per rollout) from its Metrics (NumPy, one entry per rollout)."""
     from ..sim import metrics as metrics_mod
 
     rids = list(chunk.rollouts)
     n_real = len(rids)
-    padded = rids + [rids[-1]] * (cfg.chunk_size - n_real)
-    mx, in_axes, dxb, robot, mass = group.inputs(padded, sample_list, noise_seed)
-    met, traj = group(mx, in_axes, dxb, robot)
-    met = {f.name: np.asarray(getattr(met, f.name))[:n_real] for f in dataclasses.fields(met)}
-    cols = metrics_mod.finalize(met, cfg.duration, mass[:n_real])
+    cols = metrics_mod.finalize(met, cfg.duration, mass)
     table = {"rollout": np.asarray(rids, np.int64), "chunk": np.full(n_real, chunk.id, np.int64),
              "group": np.array([chunk.group] * n_real),
              "library_hash": np.array([group.ctl.library_hash or ""] * n_real)}
@@ -403,15 +532,314 @@ def run_chunk(group: _Group, chunk: Chunk, sample_list: list[dict], cfg: SweepCo
     if cfg.factors:
         table["factor"] = np.array([sample_list[r]["factor"] for r in rids])
     table.update(cols)
-    cand = _candidates(cols["score"])
-    if traj is not None:
-        arrays = {"rollout": np.asarray(rids)[cand], "score": cols["score"][cand]}
-        for f in traj.__dataclass_fields__:
-            if f != "extra":
-                arrays[f] = np.asarray(getattr(traj, f))[cand]
-        write_npz(_chunk_path(run_dir, chunk.id, "traj"), arrays)
-    write_table(_chunk_path(run_dir, chunk.id, "table"), table)  # last: marks the chunk finished
     return table
+
+
+def _write_chunk(run_dir: Path, chunk: Chunk, table: dict, traj: dict | None) -> None:
+    """A chunk's files, atomically; the table last (it marks the chunk finished)."""
+    if traj is not None:
+        write_npz(_chunk_path(run_dir, chunk.id, "traj"), traj)
+    write_table(_chunk_path(run_dir, chunk.id, "table"), table)
+
+
+class _Runner:
+    """Runs chunks in this process on all its local devices, one compiled rollout per scene group.
+
+    Pipelined: a thread prepares chunk k+1's batches on the host (plant.randomize, mj_setConst,
+    RobotInputs) and another finishes chunk k-1 (results, candidates' frames, files) while chunk k
+    runs on the devices. Every random draw is keyed by rollout id, so results do not depend on the
+    chunks, their batch width or the order they run in."""
+
+    def __init__(self, cfg: SweepConfig, sample_list: list[dict], noise_seed: int, controller=None, randomize=None,
+                 lib_hash: str | None = None, lib_path=None, record: bool = True):
+        self.cfg, self.samples, self.noise_seed = cfg, sample_list, noise_seed
+        self.controller, self.randomize, self.record = controller, randomize, record
+        self.lib_hash, self.lib_path = lib_hash, lib_path
+        self.groups: dict[str, _Group] = {}
+        self.run_seconds = 0.0
+
+    def group(self, name: str) -> _Group:
+        if name not in self.groups:
+            g = _Group(self.cfg, name, record=self.record, spec=self.controller, randomize=self.randomize)
+            if g.ctl.library_hash != self.lib_hash:
+                raise ValueError(f"{self.lib_path}: the gait library changed while the sweep started "
+                                 f"(sha256 {str(self.lib_hash)[:12]}... at the start, "
+                                 f"{str(g.ctl.library_hash)[:12]}... when loaded); run again")
+            self.groups[name] = g
+        return self.groups[name]
+
+    def compile_seconds(self) -> dict:
+        return {k: g.compile_seconds for k, g in self.groups.items()}
+
+    def memory(self) -> dict:
+        return {k: g.memory for k, g in self.groups.items()}
+
+    def _prepare(self, g: _Group, chunk: Chunk, width: int) -> list:
+        rids = list(chunk.rollouts)
+        return [(rids[s:s + width],) + g.inputs(rids[s:s + width], self.samples, self.noise_seed, width)
+                for s in range(0, len(rids), width)]
+
+    def _finish(self, g: _Group, chunk: Chunk, batches: list, outs: list) -> tuple[dict, dict | None]:
+        jnp = g._jnp
+        mets, masses = [], []
+        for (rids, *_, mass), (met, _) in zip(batches, outs):
+            mets.append({f.name: np.asarray(getattr(met, f.name))[:len(rids)] for f in dataclasses.fields(met)})
+            masses.append(mass[:len(rids)])
+        met = {k: np.concatenate([m[k] for m in mets]) for k in mets[0]}
+        table = _chunk_table(g, chunk, self.samples, self.cfg, met, np.concatenate(masses))
+        if outs[0][1] is None:
+            return table, None
+        cand = _candidates(table["score"])
+        traj = {"rollout": np.asarray(chunk.rollouts)[cand], "score": table["score"][cand]}
+        width = len(batches[0][0]) if len(batches) > 1 else None
+        parts: dict[str, list] = {}
+        for j, (_, frames) in enumerate(outs):  # only the candidates' frames leave the device
+            lanes = cand if width is None else cand[(cand >= j * width) & (cand < (j + 1) * width)] - j * width
+            if len(lanes):
+                for f in frames.__dataclass_fields__:
+                    if f != "extra":
+                        parts.setdefault(f, []).append(np.asarray(getattr(frames, f)[jnp.asarray(lanes)]))
+        traj.update({f: np.concatenate(v) for f, v in parts.items()})
+        return table, traj
+
+    def run(self, chunks: list[Chunk], finish, progress=None, longest: dict | None = None) -> None:
+        """Run the chunks in order; finish(chunk, table, trajectories or None) is called for each, in
+        order, in a worker thread; progress(n_rollouts) after each. longest: the longest chunk of each
+        group in the whole plan (default: of these chunks), which sets the batch width."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        if not chunks:
+            return
+        longest = dict(longest or longest_chunks(chunks))
+        t0, c0 = time.perf_counter(), sum(self.compile_seconds().values())
+        with ThreadPoolExecutor(1, thread_name_prefix="hzd-prep") as prep, \
+                ThreadPoolExecutor(1, thread_name_prefix="hzd-finish") as done:
+            def ahead(c):  # the batch width is a guess until the group is compiled (it narrows if memory is short)
+                g = self.group(c.group)
+                w = g.batch or -(-longest[c.group] // g.n_devices) * g.n_devices
+                return w, prep.submit(self._prepare, g, c, w)
+
+            def finished(g, c, batches, outs):
+                table, traj = self._finish(g, c, batches, outs)
+                finish(c, table, traj)
+                if progress is not None:
+                    progress(len(c.rollouts))
+
+            nxt, last = ahead(chunks[0]), None
+            for i, c in enumerate(chunks):
+                g = self.group(c.group)
+                if g.batch is None:  # compiles while the first chunk is prepared
+                    g.choose_batch(longest[c.group], self.samples, self.noise_seed, c.rollouts[0])
+                w, fut = nxt
+                batches = fut.result()
+                if w != g.batch:
+                    batches = self._prepare(g, c, g.batch)
+                nxt = ahead(chunks[i + 1]) if i + 1 < len(chunks) else None
+                outs = [g.dispatch(*b[1:5]) for b in batches]
+                if last is not None:
+                    last.result()
+                last = done.submit(finished, g, c, batches, outs)
+            last.result()
+        self.run_seconds += time.perf_counter() - t0 - (sum(self.compile_seconds().values()) - c0)
+
+
+def longest_chunks(chunks: list[Chunk]) -> dict[str, int]:
+    """{group: length of its longest chunk}: the batch width of a group's calls is this one (rounded up
+    to a multiple of the device count, narrower only where memory is short), for every chunk of the
+    plan, whichever of them run now: float rounding on a CPU depends on the batch width (a resumed run
+    gives the same rows; another width agrees to about 1e-6 relative)."""
+    out: dict[str, int] = {}
+    for c in chunks:
+        out[c.group] = max(out.get(c.group, 0), len(c.rollouts))
+    return out
+
+
+def _stored_plan(run_dir: Path, n: int) -> list[Chunk] | None:
+    """The chunks of a run directory's manifest.json (None if it has none): a resumed run keeps its
+    chunks even where this machine would choose others (chunk_size: auto)."""
+    f = run_dir / "manifest.json"
+    if not f.exists():
+        return None
+    m = json.loads(f.read_text())
+    chunks = [Chunk(int(c["id"]), str(c["group"]), tuple(int(r) for r in c["rollouts"])) for c in m["chunks"]]
+    if m.get("n_rollouts") != n or sorted(r for c in chunks for r in c.rollouts) != list(range(n)):
+        raise ValueError(f"{f}: its chunks do not cover the config's {n} rollouts; resume needs the run's own manifest")
+    return chunks
+
+
+def run_chunks(cfg: SweepConfig, sample_list: list[dict], chunks: list[Chunk], run_dir: str | Path | None = None,
+               controller=None, randomize=None, lib: tuple = (None, None), pool: "RayPool | None" = None,
+               progress=None, record: bool = True, longest: dict | None = None) -> dict:
+    """Run chunks of sample_list in this process (all local devices) or on the workers of a RayPool.
+
+    With run_dir, each chunk's files are written into run_dir/chunks by whichever process ran it;
+    without, the tables come back. lib: (library file, sha256) every loaded controller must match.
+    progress(n) is called with each finished chunk's rollout count; longest: longest_chunks of the whole
+    plan (default: of these chunks). Returns {"tables": {chunk id:
+    table} (empty with run_dir), "compile_seconds": {group: s}, "run_seconds": s (excluding compiles),
+    "memory": {group: batch width and footprint}, "executor": 'local' or 'ray'}."""
+    run_dir = Path(run_dir) if run_dir is not None else None
+    if pool is not None:
+        return pool.run(cfg, sample_list, chunks, run_dir, controller, randomize, lib, progress, record, longest)
+    tables: dict[int, dict] = {}
+
+    def finish(c, table, traj):
+        if run_dir is not None:
+            _write_chunk(run_dir, c, table, traj)
+        else:
+            tables[c.id] = table
+
+    r = _Runner(cfg, sample_list, seeds(cfg)["noise"], controller, randomize, lib[1], lib[0], record)
+    r.run(chunks, finish, progress, longest)
+    return {"tables": tables, "compile_seconds": r.compile_seconds(), "run_seconds": r.run_seconds,
+            "memory": r.memory(), "executor": "local"}
+
+
+def run_samples(cfg: SweepConfig, sample_list: list[dict], controller=None, randomize=None,
+                ray: "str | RayPool | None" = None, record: bool = False) -> dict:
+    """Per-rollout results of any list of parameter dicts (samples(cfg)'s form, every PARAMS key): the
+    results table's columns with row i for sample_list[i] (its 'rollout' is i). The tuner's evaluation:
+    in this process, or on Ray (an address, 'local', or a RayPool kept across calls: its workers keep
+    their compiled rollouts). record=False: no frames (one more compile than a sweep's, less memory)."""
+    setup_jax()
+    if controller is not None:
+        lib = (controller.library_path, controller.library_hash)
+    else:
+        lib = library_of(cfg, check_model=True)
+    pool = RayPool(ray) if isinstance(ray, str) else ray
+    try:
+        chunks = plan(cfg, sample_list, auto_chunk() if pool is None else pool.chunk_length(len(sample_list)))
+        st = run_chunks(cfg, sample_list, chunks, None, controller, randomize, lib, pool, record=record)
+    finally:
+        if isinstance(ray, str):
+            pool.close()
+    parts = [st["tables"][c.id] for c in chunks]
+    table = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    order = np.argsort(table["rollout"], kind="stable")
+    return {k: v[order] for k, v in table.items()}
+
+
+# ------------------------------------------------------------------ Ray
+def ray_runtime_env(local: bool) -> dict:
+    """Ray runtime_env of the sweep workers: this process's XLA / JAX settings; on a local runtime also
+    this checkout on PYTHONPATH (a cluster's nodes have the package installed)."""
+    from ..xla_flags import CPU_XLA_FLAGS
+
+    env = {"XLA_FLAGS": os.environ.get("XLA_FLAGS", CPU_XLA_FLAGS)}
+    for k in ("HZD_JAX_CACHE", "JAX_DEFAULT_MATMUL_PRECISION"):
+        if os.environ.get(k):
+            env[k] = os.environ[k]
+    if local:
+        import sys
+
+        env["PYTHONPATH"] = os.pathsep.join([os.getcwd()] + [p for p in sys.path if p])
+    return {"env_vars": env}
+
+
+class _SweepWorker:
+    """A Ray actor: a _Runner on the devices Ray gave it, its compiled rollouts kept between calls."""
+
+    def __init__(self, cfg, noise_seed, controller, randomize, lib, record):
+        setup_jax()
+        self.runner = _Runner(cfg, [], noise_seed, controller, randomize, lib[1], lib[0], record)
+
+    def run(self, sample_list, chunks, run_dir, longest):
+        import socket
+
+        tables = {}
+
+        def finish(c, table, traj):
+            if run_dir is not None:
+                _write_chunk(Path(run_dir), c, table, traj)
+            else:
+                tables[c.id] = table
+
+        r = self.runner
+        r.samples, r.run_seconds = sample_list, 0.0
+        r.run(chunks, finish, longest=longest)
+        return {"tables": tables, "compile_seconds": r.compile_seconds(), "run_seconds": r.run_seconds,
+                "memory": r.memory(), "node": socket.gethostname()}
+
+
+class RayPool:
+    """Sweep workers on a Ray cluster: one actor per GPU (else per CPU), each running whole chunks on its
+    own devices. address: a cluster ('auto', 'ray://...', host:port) or 'local' (a runtime on this
+    machine); an initialized Ray (ray.init by the caller) is used as it is. Chunks go to whichever
+    worker is free (two queued per worker); a worker's error stops the run (resume reruns what is missing)."""
+
+    def __init__(self, address: str, workers: int | None = None):
+        import ray
+
+        self.ray = ray
+        self.owner = not ray.is_initialized()
+        if self.owner:
+            local = address == "local"
+            ray.init(address=None if local else address, runtime_env=ray_runtime_env(local), log_to_driver=False,
+                     **({"include_dashboard": False} if local else {}))
+        res = ray.cluster_resources()
+        self.gpus = int(res.get("GPU", 0))
+        self.opts = {"num_gpus": 1, "num_cpus": 1} if self.gpus else {"num_cpus": 1}
+        self.size = workers or self.gpus or max(int(res.get("CPU", 1)), 1)
+        self.actors: list = []
+        self._key = None
+
+    def chunk_length(self, n: int) -> int:
+        """`chunk_size: auto` on the cluster: n rollouts in equal shares over the workers, at most
+        DEVICE_CHUNK (GPU workers) or CPU_CHUNK each."""
+        return min(DEVICE_CHUNK if self.gpus else CPU_CHUNK, -(-n // self.size))
+
+    def run(self, cfg, sample_list, chunks, run_dir, controller, randomize, lib, progress, record, longest) -> dict:
+        ray = self.ray
+        out = {"tables": {}, "compile_seconds": {}, "run_seconds": 0.0, "memory": {}, "executor": "ray",
+               "workers": {}}
+        if not chunks:
+            return out
+        key = (json.dumps(resolved(cfg), sort_keys=True, default=str), id(controller), id(randomize), lib, record)
+        if key != self._key:  # new actors for another sweep
+            self.close_actors()
+            cls = ray.remote(**self.opts)(_SweepWorker)
+            self.actors = [cls.remote(cfg, seeds(cfg)["noise"], controller, randomize, lib, record)
+                           for _ in range(min(self.size, len(chunks)))]
+            self._key = key
+        ref = ray.put(sample_list)
+        longest = dict(longest or longest_chunks(chunks))
+        queue, inflight = list(chunks), {}
+        t0 = time.perf_counter()
+
+        def submit(a):
+            c = queue.pop(0)
+            inflight[a.run.remote(ref, [c], str(run_dir) if run_dir is not None else None, longest)] = (a, c)
+
+        for _ in range(2):
+            for a in self.actors:
+                if queue:
+                    submit(a)
+        while inflight:
+            done, _ = ray.wait(list(inflight), num_returns=1)
+            for h in done:
+                a, c = inflight.pop(h)
+                r = ray.get(h)
+                out["tables"].update(r["tables"])
+                for g, sec in r["compile_seconds"].items():
+                    out["compile_seconds"][g] = max(out["compile_seconds"].get(g, 0.0), sec)
+                out["memory"].update(r["memory"])
+                out["workers"][f"{r['node']}/{self.actors.index(a)}"] = r["memory"]
+                if progress is not None:
+                    progress(len(c.rollouts))
+                if queue:
+                    submit(a)
+        out["run_seconds"] = time.perf_counter() - t0 - max(out["compile_seconds"].values(), default=0.0)
+        return out
+
+    def close_actors(self) -> None:
+        for a in self.actors:
+            self.ray.kill(a)
+        self.actors, self._key = [], None
+
+    def close(self) -> None:
+        self.close_actors()
+        if self.owner:
+            self.ray.shutdown()
 
 
 def library_of(cfg: SweepConfig, check_model: bool = False) -> tuple[Path | None, str | None]:
@@ -449,14 +877,16 @@ def _env() -> dict:
 
 
 def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progress: bool = True,
-              config_path: str | None = None, controller=None, randomize=None) -> dict:
+              config_path: str | None = None, controller=None, randomize=None, ray_address: str | None = None) -> dict:
     """Run (or resume) a sweep into run_dir; returns the summary (rollouts, survival_rate, seconds, results, ...).
 
     controller: a ControllerSpec (hzd_jax.interface) to run instead of the config's `controller`
         section (whose kind then only selects which checks the config gets); its params' array
         fields are the `controller.*` axes. Its name is stored with the run.
     randomize: a plant randomizer of the brax form `randomize(model, keys) -> (batched_model, in_axes)`
-        (hzd_jax.lab.plant.merge_randomized), applied on top of the config's plant axes."""
+        (hzd_jax.lab.plant.merge_randomized), applied on top of the config's plant axes.
+    ray_address: run the chunks on the workers of this Ray cluster ('local': a Ray runtime on this
+        machine), each on its own devices, writing into run_dir (a file system all nodes share)."""
     t_start = time.perf_counter()
     run_dir = Path(run_dir)
     res_cfg = resolved(cfg)
@@ -496,43 +926,33 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     from ..model import assets
 
     sample_list = samples(cfg)
-    chunks = plan(cfg, sample_list)
-    noise_seed = seeds(cfg)["noise"]
-    atomic_write_json(cfg_file, res_cfg)
-    atomic_write_json(run_dir / "manifest.json", {
-        "n_rollouts": len(sample_list), "chunk_size": cfg.chunk_size,
-        "chunks": [{"id": c.id, "group": c.group, "rollouts": list(c.rollouts)} for c in chunks]})
-    groups: dict[str, _Group] = {}
-    todo = [c for c in chunks if not _chunk_path(run_dir, c.id, "table").exists()]
-    skipped = len(chunks) - len(todo)
-    n_todo = sum(len(c.rollouts) for c in todo)
+    pool = RayPool(ray_address) if ray_address else None
     bar = None
-    if progress:
-        from tqdm import tqdm
+    try:
+        chunks = _stored_plan(run_dir, len(sample_list)) if resume else None
+        if chunks is None:
+            auto = auto_chunk() if pool is None else pool.chunk_length(len(sample_list))
+            chunks = plan(cfg, sample_list, auto)
+        atomic_write_json(cfg_file, res_cfg)
+        atomic_write_json(run_dir / "manifest.json", {
+            "n_rollouts": len(sample_list), "chunk_size": cfg.chunk_size,
+            "chunks": [{"id": c.id, "group": c.group, "rollouts": list(c.rollouts)} for c in chunks]})
+        todo = [c for c in chunks if not _chunk_path(run_dir, c.id, "table").exists()]
+        skipped = len(chunks) - len(todo)
+        n_todo = sum(len(c.rollouts) for c in todo)
+        if progress:
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(sample_list), initial=len(sample_list) - n_todo, unit="rollout", desc=cfg.name)
-    t_run, n_run, compile_s = 0.0, 0, {}
-    for c in todo:
-        if c.group not in groups:
-            groups[c.group] = _Group(cfg, c.group, spec=controller, randomize=randomize)
-            if groups[c.group].ctl.library_hash != lib_hash:
-                raise ValueError(f"{lib_path}: the gait library changed while the sweep started "
-                                 f"(sha256 {str(lib_hash)[:12]}... at the start, "
-                                 f"{str(groups[c.group].ctl.library_hash)[:12]}... when loaded); run again")
-        t0 = time.perf_counter()
-        run_chunk(groups[c.group], c, sample_list, cfg, run_dir, noise_seed)
-        dt = time.perf_counter() - t0
-        g = groups[c.group]
-        if c.group not in compile_s:
-            compile_s[c.group] = g.compile_seconds
-            dt -= g.compile_seconds
-        t_run += dt
-        n_run += len(c.rollouts)
+            bar = tqdm(total=len(sample_list), initial=len(sample_list) - n_todo, unit="rollout", desc=cfg.name)
+        stats = run_chunks(cfg, sample_list, todo, run_dir=run_dir, controller=controller, randomize=randomize,
+                           lib=(lib_path, lib_hash), pool=pool, progress=bar.update if bar is not None else None,
+                           longest=longest_chunks(chunks))
+    finally:
+        if pool is not None:
+            pool.close()
         if bar is not None:
-            bar.update(len(c.rollouts))
-            bar.set_postfix({"rollouts/s": f"{n_run / max(t_run, 1e-9):.2f}"})
-    if bar is not None:
-        bar.close()
+            bar.close()
+    t_run, n_run, compile_s = stats["run_seconds"], n_todo, stats["compile_seconds"]
     # ---- gather
     parts = [read_table(_chunk_path(run_dir, c.id, "table")) for c in chunks]
     for part in parts:  # chunks written before rows recorded the library (stand runs): none
@@ -556,6 +976,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
         "results": str(results), "run_dir": str(run_dir),
         "chunks": len(chunks), "chunks_run": len(todo), "chunks_skipped": skipped,
         "rollouts_run": n_run, "compile_seconds": compile_s, "run_seconds": t_run,
+        "batch": stats["memory"], "executor": stats["executor"],
         "rollouts_per_s": n_run / t_run if t_run > 0 else None,
         "physics_steps_per_s": n_run * n_ctrl * 2 / t_run if t_run > 0 else None,
         "causes": causes, "nan_rollouts": int(np.sum(table["nan"])), "trajectories": chosen,
@@ -566,7 +987,7 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
         "model_hash": assets.file_hash(), "library_hash": lib_hash,
         "controller": controller.name if controller is not None else cfg.controller.kind,
         "library_file": str(lib_path) if lib_path else None,
-        "env": _env(), "compilation_cache": cache_dir,
+        "env": _env(), "compilation_cache": cache_dir, "batch": stats["memory"] or prev.get("batch", {}),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "sessions": prev.get("sessions", []) + [summary]})
     return summary
