@@ -424,7 +424,7 @@ class _Group:
         def grow(tree, axes, sh):
             leaves, td = jax.tree_util.tree_flatten(tree)
             ax = td.flatten_up_to(axes) if axes is not None else [0] * len(leaves)
-            shs = td.flatten_up_to(sh) if sh is not None else [None] * len(leaves)
+            shs = td.flatten_up_to(sh) if axes is not None and sh is not None else [sh] * len(leaves)
             return td.unflatten([jax.ShapeDtypeStruct(((width,) + x.shape[1:]) if a is not None else x.shape,
                                                       x.dtype, sharding=h, weak_type=getattr(x, "weak_type", False))
                                  for x, a, h in zip(leaves, ax, shs)])
