@@ -1,6 +1,6 @@
 """`hzd sweep`, `hzd report`, `hzd render`: the robustness lab from the command line.
 
-    hzd sweep CONFIG --out RUN_DIR [--resume] [--library PATH] [--json]
+    hzd sweep CONFIG --out RUN_DIR [--resume] [--library PATH] [--ray-address ADDR] [--json]
     hzd report RUN_DIR [--no-video] [--json]
     hzd render RUN_DIR [--which worst|median|best] [--json]
 
@@ -28,7 +28,8 @@ def _cmd_sweep(args) -> int:
         from ..lab.config import with_library
 
         cfg = with_library(cfg, args.library, f"{args.config}: --library")
-    s = run_sweep(cfg, args.out, resume=args.resume, progress=not args.no_progress, config_path=str(args.config))
+    s = run_sweep(cfg, args.out, resume=args.resume, progress=not args.no_progress, config_path=str(args.config),
+                  ray_address=args.ray_address)
     rate = s["rollouts_per_s"]
     human = (f"{cfg.name}: {s['rollouts']} rollouts, survival {s['survival_rate']:.1%}, causes {s['causes']}, "
              f"{s['seconds']:.1f} s ({s['chunks_run']} chunks run, {s['chunks_skipped']} skipped; "
@@ -72,6 +73,9 @@ def register(sub) -> None:
     a.add_argument("--library", metavar="PATH",
                    help="gait library or single gait .npz for the walking controller (overrides controller.library; "
                         "relative to the working directory; recorded in RUN_DIR/config.json, so --resume needs it again)")
+    a.add_argument("--ray-address", metavar="ADDR",
+                   help="run the chunks on the workers of a Ray cluster (e.g. auto, HOST:6379; 'local': a Ray runtime "
+                        "on this machine); RUN_DIR must be on a file system all nodes share")
     a.add_argument("--no-progress", action="store_true", help="no progress bar")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_sweep)
