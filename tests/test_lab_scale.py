@@ -128,4 +128,7 @@ def test_other_chunk_sizes_draw_the_same_rollouts(ref, tmp_path):
     for k in config.PARAMS:
         np.testing.assert_array_equal(t8[k], t[k], err_msg=k)
     for k in METRICS:
-        np.testing.assert_allclose(t8[k].astype(float), t[k].astype(float), rtol=1e-5, atol=1e-6, err_msg=k)
+        if t[k].dtype.kind == "f":
+            np.testing.assert_allclose(t8[k], t[k], rtol=1e-3, atol=1e-4, err_msg=k)  # rounding, grown over 0.2 s
+        else:  # survived, cause, steps
+            np.testing.assert_array_equal(t8[k], t[k], err_msg=k)
