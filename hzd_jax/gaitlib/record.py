@@ -22,6 +22,10 @@ The library file (.npz) stacks the arrays of all gaits with leading (n_vx, n_vy)
 axes, adds `solved` (n_vx, n_vy) and per-gait solver statistics, and a JSON
 `meta` string: format version, grid axes, degree, step time, cost weights, the
 model file's sha256 and the code version. Writes are atomic (temp file + rename).
+
+Certificates (`hzd gaits certify`, hzd_jax.lab.certify; optional: a library without them loads and
+works the same) are the arrays CERT_ARRAYS, each (n_vx, n_vy), NaN (or "") where not computed, plus
+meta["certificates"] (settings, counts, eigenvalues, date, code version of the certification).
 """
 
 from __future__ import annotations
@@ -41,6 +45,22 @@ COEF_SHAPES = {"alpha": (2, 9, 7), "ddq": (2, 22, 7), "p_xy": (2, 2, 7), "v_xy":
 TRAJ_FIELDS = ("t", "qpos", "qvel", "qacc", "ctrl", "wrench")
 STAT_KEYS = ("success", "status", "iterations", "objective", "seconds", "max_constraint_violation",
              "regression_error_ddq", "dynamics_residual_mujoco")
+
+#: Certificate arrays (n_vx, n_vy) a library file may carry: name -> meaning [unit].
+CERT_ARRAYS = {
+    "cert_nlp_status": "IPOPT status of the solve that produced the gait (str)",
+    "cert_id_residual_coef": "mj_inverse residual of the coefficients at each domain's start [fraction of the torque limit]",
+    "cert_smooth_deviation": "coefficient deviation from the neighbours' interpolation [neighbour steps]",
+    "cert_smooth_objective_deviation": "objective deviation from the neighbours' mean [relative]",
+    "cert_survived": "closed loop walked the whole run (1/0)",
+    "cert_velocity_error": "closed loop: max step-averaged velocity error after 3 s [m/s]",
+    "cert_output_rms": "closed loop: RMS output tracking error [rad or m]",
+    "cert_tau_peak": "closed loop: peak joint torque over the motors [N m]",
+    "cert_spectral_radius": "spectral radius of the stride (Poincare) map [-]",
+    "cert_fixed_point_residual": "distance of the closed loop's last two left step starts (reduced coordinates)",
+    "cert_poincare_leak": "largest relative part of a perturbed image outside the reduced coordinates",
+    "cert_restart_residual": "unperturbed one-step restart against the recorded next step start (reduced coordinates)",
+}
 
 
 class GaitFileError(ValueError):

@@ -399,6 +399,19 @@ def make_rollout(m, setup: Setup, controller: Controller):
     return run
 
 
+_LOOP_CACHE: list = []  # [(m, setup, controller, (init, pre, post))], the last few (jit compiles once per triple)
+
+
+def _jitted_loop(loop: _Loop, m, setup: Setup, controller: Controller):
+    for mm, ss, cc, fns in _LOOP_CACHE:
+        if mm is m and ss is setup and cc is controller:
+            return fns
+    fns = (jax.jit(loop.init), jax.jit(loop.pre), jax.jit(loop.post))
+    _LOOP_CACHE.append((m, setup, controller, fns))
+    del _LOOP_CACHE[:-4]
+    return fns
+
+
 def rollout_mujoco(m, setup: Setup, controller: Controller, robot: RobotInputs, qpos0, qvel0,
                    stop_at_failure: bool = True):
     """The MuJoCo C engine: one robot of plant model m (mujoco.MjModel, float64 physics) with the control
@@ -427,9 +440,7 @@ def rollout_mujoco(m, setup: Setup, controller: Controller, robot: RobotInputs, 
                     tau=d.qfrc_actuator[loop.qa_v].astype(f32), achilles=d.ten_length[loop.tid].astype(f32),
                     contact=con, sole=d.site_xpos[ids.sole_sites].astype(f32))
 
-    init = jax.jit(loop.init)
-    pre = jax.jit(loop.pre)
-    post = jax.jit(loop.post)
+    init, pre, post = _jitted_loop(loop, m, setup, controller)
     c = init(robot, phys())
     frames = []
     for k in range(setup.n_control):

@@ -1,0 +1,594 @@
+"""Per-gait certificates of a gait library (`hzd gaits certify LIBRARY`): NLP, closed loop, orbital stability.
+
+    result = certify(library, out=None, only=("nlp", "closed_loop", "stability"), gaits=None, seconds=20.0)
+
+Certificates (arrays cert_<name> (n_vx, n_vy) in the library file, NaN where not computed; the
+settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRAYS lists them):
+  - nlp: the solver's status, constraint violation and objective (from the build's stats), the build's
+    MuJoCo inverse-dynamics residual (stat_dynamics_residual_mujoco: mj_inverse along the solution's
+    nodes, hzd_jax.gait.check), and the library coefficients' own inverse-dynamics residual at each
+    domain's start (`coefficient_residual`, mj_inverse on the file's x0, ddq, u, lam: computable for any
+    library file, including one built elsewhere); smoothness across neighbours (gaitlib.smoothness).
+  - closed_loop: every gait walked by the controller at its own speed from its own initial state,
+    all in one batched MJX engine run for `seconds`: survived, step-averaged velocity error (the
+    `hzd walk` metric: max over the steps ending after 3 s of |step-average pelvis velocity in the
+    stride's heading frame - command|, computed in the run by SectionController and checked against
+    hzd_jax.sim.metrics.summarize in the tests), output tracking RMS and peak joint torques (engine
+    metrics, hzd_jax.sim.metrics.finalize).
+  - stability: the eigenvalues of the stride (Poincaré) map at the closed loop's periodic orbit
+    (hzd_jax.lab.poincare: the map, its reduced coordinates and why). The orbit's section states are
+    the closed-loop run's left- and right-stance step starts near its end; every gait's 2 x 2 x 34
+    central-difference rollouts of one step each (plus one unperturbed restart per section) run in
+    one batched MJX call (chunked). A step start is the control step at which the controller
+    declares the impact; the state recorded there is interpolated to the guard's zero crossing
+    (swing minus stance foot height = impact_height, linear between the two control steps) so that
+    the map does not jump with the 1 ms control grid; a step ended by the time fallback (tau_max)
+    is on the grid already.
+  - off_grid (`off_grid=N`): N random commands uniform in the grid's box, each walked for `seconds`
+    from the nearest gait's initial state in one batched run: survived and velocity error.
+With engine="mujoco" the same rollouts run one by one in MuJoCo C (the independent oracle; used by
+`check_mujoco=K` to recompute the spectral radius of K gaits and by the tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..interface import CONTROL_DT, STEP_TIME, ControlInfo
+from ..sim.metrics import SETTLE_TIME
+
+#: Velocity error a walking gait must stay within (the issue's target) [m/s].
+VELOCITY_TOLERANCE = 0.05
+STAGES = ("nlp", "closed_loop", "stability")
+#: Recorded frames per second of the certificate rollouts (only the last frame's section data is read).
+RECORD_HZ = 10
+#: Length of a one-step stability rollout [s] (a step ends by the time fallback, tau_max = 1, at 0.4 s).
+ONE_STEP_SECONDS = 0.5
+
+
+class CertifyError(ValueError):
+    """A certification request that cannot be carried out (bad option, library without solved gaits)."""
+
+
+def _pytree(cls):
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    jax.tree_util.register_dataclass(cls, data_fields=[f.name for f in dataclasses.fields(cls)], meta_fields=[])
+    return cls
+
+
+@_pytree
+class SectionParams:
+    """Per-robot params of SectionController: inner (the walking controller's Params); stance_right ()
+    bool, v_last (2,) [m/s], v_int (2,) [m]: the controller state to start from (a section state's
+    controller part); n_cap () int32: the impacts n_cap, n_cap + 1, n_cap + 2 are recorded."""
+
+    inner: object
+    stance_right: jax.Array
+    v_last: jax.Array
+    v_int: jax.Array
+    n_cap: jax.Array
+
+
+@_pytree
+class SectionState:
+    inner: object
+    x_prev: jax.Array     # (45,) state at the previous control step
+    g_prev: jax.Array     # () guard there
+    n_imp: jax.Array      # () int32 impacts so far
+    cap_x: jax.Array      # (3, 45) section states (interpolated to the guard's zero)
+    cap_c: jax.Array      # (3, 4) v_bar_{k-1}, v_int there
+    cap_event: jax.Array  # (3,) bool: the impact came from the foot-height guard (False: time fallback)
+    cap_k: jax.Array      # (3,) int32 control step of the impact (-1: not reached)
+    p_start: jax.Array    # (2,) pelvis xy at the current step's start
+    s_prev: jax.Array     # (2,) sum of (cos, sin) of the pelvis yaw over the previous step
+    s_cur: jax.Array      # (2,) ... over the current step
+    k_start: jax.Array    # () int32 control step of the current step's start (-1: before the first impact)
+    verr_max: jax.Array   # () max step velocity error over the judged steps [m/s]
+    n_judged: jax.Array   # () int32
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SectionController:
+    """The walking controller (hzd_jax.control.lab_adapter.LabWalkingController's), started from a given
+    controller state, recording the closed loop's step starts (section states) and the step-averaged
+    velocity error in its state; ControlInfo.extra carries them (the engine records the last frame)."""
+
+    lab: object  # LabWalkingController
+    output_names: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "output_names", self.lab.output_names)
+
+    def _guard(self, params, qpos, stance_right):
+        from ..control.nominal import select
+
+        kl, kr = self.lab.walking.nominal.kinematics_both(qpos)
+        k = select(stance_right, kr, kl)
+        return k.foot_low_sw - k.foot_low_st - params.inner.impact_height
+
+    def init(self, params: SectionParams, obs):
+        w = self.lab.walking
+        inner = w.init(params.inner, obs, stance_right=params.stance_right, v_last=params.v_last)
+        inner = dataclasses.replace(inner, v_int=jnp.asarray(params.v_int, inner.v_int.dtype))
+        dt = obs.qpos.dtype
+        x = jnp.concatenate([obs.qpos, obs.qvel])
+        return SectionState(inner=inner, x_prev=x, g_prev=self._guard(params, obs.qpos, params.stance_right).astype(dt),
+                            n_imp=jnp.zeros((), jnp.int32), cap_x=jnp.tile(x[None], (3, 1)),
+                            cap_c=jnp.zeros((3, 4), dt), cap_event=jnp.zeros(3, bool),
+                            cap_k=jnp.full(3, -1, jnp.int32), p_start=obs.qpos[:2], s_prev=jnp.zeros(2, dt),
+                            s_cur=jnp.zeros(2, dt), k_start=jnp.asarray(-1, jnp.int32),
+                            verr_max=jnp.zeros((), dt), n_judged=jnp.zeros((), jnp.int32))
+
+    def step(self, params: SectionParams, st: SectionState, obs):
+        dt = obs.qpos.dtype
+        g = self._guard(params, obs.qpos, st.inner.stance_right).astype(dt)
+        p = params.inner.replace(command=jnp.asarray(obs.command, params.inner.kp.dtype))
+        ctrl, inner, info = self.lab.walking.step(p, st.inner, obs, self.lab.library)
+        imp = info.impact
+        x = jnp.concatenate([obs.qpos, obs.qvel])
+        event = imp & (g <= 0.0)
+        s = jnp.where(event & (st.g_prev > g), jnp.clip(st.g_prev / jnp.where(st.g_prev > g, st.g_prev - g, 1.0), 0.0, 1.0), 1.0)
+        xc = st.x_prev + s * (x - st.x_prev)
+        xc = xc.at[3:7].set(xc[3:7] / jnp.linalg.norm(xc[3:7]))
+        n_imp = st.n_imp + imp.astype(jnp.int32)
+        k = jnp.round(obs.time / CONTROL_DT).astype(jnp.int32)
+        hit = imp & (n_imp == params.n_cap + jnp.arange(3))  # (3,)
+        cap_x = jnp.where(hit[:, None], xc[None], st.cap_x)
+        cap_c = jnp.where(hit[:, None], jnp.concatenate([inner.v_last, st.inner.v_int])[None], st.cap_c)
+        cap_event = jnp.where(hit, event, st.cap_event)
+        cap_k = jnp.where(hit, k, st.cap_k)
+        # step-averaged velocity (hzd_jax.sim.metrics.step_velocities): pelvis displacement over a step in the
+        # frame of the circular-mean yaw over it and the step before it, judged for steps ending after SETTLE_TIME
+        q = obs.qpos
+        yaw = jnp.arctan2(2 * (q[3] * q[6] + q[4] * q[5]), 1 - 2 * (q[5] ** 2 + q[6] ** 2))
+        s_cur = st.s_cur + jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+        done = imp & (st.k_start >= 0)
+        ssum = st.s_prev + st.s_cur
+        psi = jnp.arctan2(ssum[1], ssum[0])
+        dp = q[:2] - st.p_start
+        T = jnp.maximum(k - st.k_start, 1).astype(dt) * CONTROL_DT
+        v = jnp.stack([jnp.cos(psi) * dp[0] + jnp.sin(psi) * dp[1], -jnp.sin(psi) * dp[0] + jnp.cos(psi) * dp[1]]) / T
+        err = jnp.linalg.norm(v - obs.command)
+        judged = done & (k.astype(dt) * CONTROL_DT > SETTLE_TIME) & jnp.isfinite(err)
+        new = SectionState(
+            inner=inner, x_prev=x, g_prev=g, n_imp=n_imp, cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_k=cap_k,
+            p_start=jnp.where(imp, q[:2], st.p_start), s_prev=jnp.where(imp, st.s_cur, st.s_prev),
+            s_cur=jnp.where(imp, jnp.zeros(2, dt), s_cur), k_start=jnp.where(imp, k, st.k_start),
+            verr_max=jnp.where(judged, jnp.maximum(st.verr_max, err), st.verr_max),
+            n_judged=st.n_judged + judged.astype(jnp.int32))
+        extra = dict(cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_k=cap_k, n_imp=n_imp,
+                     verr_max=new.verr_max, n_judged=new.n_judged)
+        return ctrl, new, ControlInfo(tracking_error=info.y, phase=jnp.clip(info.tau, 0.0, 1.0), impact=imp,
+                                      extra=extra)
+
+
+# ------------------------------------------------------------------ batched rollouts
+@dataclasses.dataclass
+class Runner:
+    """Rollouts of SectionController on flat ground, MJX batched (chunked, one compile per duration) or
+    MuJoCo C one by one."""
+
+    library: str
+    engine: str = "mjx"
+    chunk: int = 4096
+
+    def __post_init__(self):
+        from ..control.lab_adapter import make_walking_spec
+        from ..lab.sweep import setup_jax
+        from ..model import assets
+        from ..sim import engine as eng
+
+        setup_jax()
+        if self.engine not in ("mjx", "mujoco"):
+            raise CertifyError(f"engine must be mjx or mujoco, got {self.engine!r}")
+        self.m = assets.load_model("flat")
+        self.spec = make_walking_spec(self.m, self.library, model_hash=assets.file_hash())
+        self.ctl = SectionController(self.spec.controller)
+        self.ids = eng.scene_ids(self.m)
+        self.mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
+        self._compiled, self._setups = {}, {}
+
+    def params(self, command, stance_right=False, v_last=None, v_int=(0.0, 0.0), n_cap=10 ** 6) -> SectionParams:
+        from ..control.gaits import clip_to_grid
+
+        dt = self.spec.params.kp.dtype
+        vl = clip_to_grid(self.ctl.lab.library, jnp.asarray(command, dt)) if v_last is None else jnp.asarray(v_last, dt)
+        return SectionParams(inner=self.spec.params, stance_right=jnp.asarray(bool(stance_right)), v_last=vl,
+                             v_int=jnp.asarray(v_int, dt), n_cap=jnp.asarray(int(n_cap), jnp.int32))
+
+    def run(self, seconds: float, starts, params, commands) -> tuple[dict, dict]:
+        """(finalized engine metrics {column: (n,)}, section data {key: (n, ...)}) of n robots: starts
+        [(qpos, qvel)], params [SectionParams], commands (n, 2) [m/s]."""
+        from ..sim import engine as eng
+        from ..sim.metrics import finalize
+
+        if seconds not in self._setups:  # one Setup object per duration: MuJoCo C's jitted loop is cached on it
+            self._setups[seconds] = eng.make_setup(self.m, self.ids, seconds, RECORD_HZ, record_extra=True)
+        setup = self._setups[seconds]
+        robots = [eng.robot_inputs(p, c, self.mass) for p, c in zip(params, np.asarray(commands, float))]
+        n = len(robots)
+        if n == 0:
+            return {}, {}
+        if self.engine == "mujoco":
+            mets, exs = [], []
+            for r, (q, qd) in zip(robots, starts):
+                met, traj = eng.rollout_mujoco(self.m, setup, self.ctl, r, q, qd)
+                mets.append({k: np.asarray(v) for k, v in dataclasses.asdict(met).items()})
+                exs.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[-1], traj.extra))
+            met = {k: np.stack([x[k] for x in mets]) for k in mets[0]}
+            ex = {k: np.stack([x[k] for x in exs]) for k in exs[0]}
+        else:
+            met, ex = self._run_mjx(setup, seconds, starts, robots)
+        return finalize(met, seconds, np.full(n, self.mass)), ex
+
+    def _run_mjx(self, setup, seconds, starts, robots):
+        import mujoco
+        from mujoco import mjx
+
+        from ..sim import engine as eng
+
+        n = len(robots)
+        size = min(self.chunk, n)
+        key = (round(seconds / CONTROL_DT), size)
+        d = mujoco.MjData(self.m)
+        mujoco.mj_forward(self.m, d)
+        mx, dx = mjx.put_model(self.m), mjx.put_data(self.m, d)
+        fdt = dx.qpos.dtype
+        mets, exs = [], []
+        for a in range(0, n, size):
+            idx = list(range(a, min(a + size, n)))
+            idx += [idx[-1]] * (size - len(idx))  # pad the last chunk: one compiled shape
+            dxb = jax.vmap(lambda q, v: dx.replace(qpos=q, qvel=v))(
+                jnp.asarray(np.stack([starts[i][0] for i in idx]), fdt), jnp.asarray(np.stack([starts[i][1] for i in idx]), fdt))
+            rb = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[robots[i] for i in idx])
+            if key not in self._compiled:
+                self._compiled[key] = jax.jit(jax.vmap(eng.make_rollout(self.m, setup, self.ctl),
+                                                       in_axes=(None, 0, 0))).lower(mx, dxb, rb).compile()
+            met, traj = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(self._compiled[key](mx, dxb, rb)))
+            k = min(a + size, n) - a
+            mets.append({f: np.asarray(v)[:k] for f, v in dataclasses.asdict(met).items()})
+            exs.append({f: np.asarray(v)[:k, -1] for f, v in traj.extra.items()})
+        return ({f: np.concatenate([x[f] for x in mets]) for f in mets[0]},
+                {f: np.concatenate([x[f] for x in exs]) for f in exs[0]})
+
+
+def capture_index(seconds: float) -> int:
+    """The impact n_cap (even: a left-stance step start) whose steps n_cap .. n_cap + 2 all end within
+    `seconds` of a run started at a left-stance step start (a step lasts at most STEP_TIME)."""
+    n_min = int(np.floor(seconds / STEP_TIME - 0.5))
+    n_cap = 2 * ((n_min - 2) // 2)
+    if n_cap < 2:
+        raise CertifyError(f"--seconds {seconds}: too short to reach the orbit's step starts (at least "
+                           f"{5 * STEP_TIME:.1f} s)")
+    return n_cap
+
+
+# ------------------------------------------------------------------ stages
+def closed_loop(runner: Runner, cells, commands, starts, seconds: float) -> dict:
+    """Every gait of `cells` walked at its command from its start, one batched run. Returns per-gait arrays
+    (n,): survived, velocity_error, out_rmse, tau_peak, walks (survived and velocity_error <= 0.05), the
+    section states (cap_x (n, 3, 45), cap_c (n, 3, 4), cap_event, cap_k, n_imp) and the engine columns."""
+    n_cap = capture_index(seconds)
+    params = [runner.params(c, n_cap=n_cap) for c in commands]
+    cols, ex = runner.run(seconds, starts, params, commands)
+    verr = np.where(cols["survived"] & (ex["n_judged"] > 0), ex["verr_max"], np.nan)
+    return {"cells": list(cells), "survived": cols["survived"], "velocity_error": verr,
+            "walks": cols["survived"] & (np.nan_to_num(verr, nan=np.inf) <= VELOCITY_TOLERANCE),
+            "out_rmse": cols["out_rmse"], "tau_peak": cols["tau_peak"], "cause": cols["cause"],
+            "columns": cols, "n_cap": n_cap, **ex}
+
+
+def stability(runner: Runner, sections: list, eps_scale: float = 1e-3, dims: int | None = None) -> list[dict]:
+    """The stride map's spectrum at each orbit of `sections`: a list of (z_left, z_right, z_left_next, command),
+    each z = (qpos (23,), qvel (22,), c (4,)) a left / right / next left step start. All perturbed
+    one-step rollouts of all orbits run in one batched call. dims < 34 restricts the differences to the
+    first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
+    from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum
+
+    m = runner.m
+    jobs, starts, params, cmds = [], [], [], []
+    for g, (zl, zr, zl2, cmd) in enumerate(sections):
+        for side, z, z_next in (("left", zl, zr), ("right", zr, zl2)):
+            ch = Chart.at(m, side, *z)
+            pts = [(ch.q, ch.qd, ch.c)] + perturbations(ch, default_eps(ch, eps_scale), dims)
+            jobs.append((g, side, ch, pts, z_next))
+            for q, qd, c in pts:
+                starts.append((q, qd))
+                params.append(runner.params(cmd, stance_right=side == "right", v_last=c[:2], v_int=c[2:], n_cap=1))
+                cmds.append(cmd)
+    cols, ex = runner.run(ONE_STEP_SECONDS, starts, params, cmds)
+    charts = {(g, side): ch for g, side, ch, _, _ in jobs}
+    per, row = {}, 0
+    for g, side, ch, pts, z_next in jobs:
+        sl = slice(row, row + len(pts))
+        row += len(pts)
+        # outputs in the chart of the next section of the stride: left step -> right chart, right step -> the
+        # left chart (the same as the left step's input: J_right @ J_left maps the left chart to itself)
+        nxt = charts[(g, "right" if side == "left" else "left")]
+        ok = cols["survived"][sl] & (ex["n_imp"][sl] >= 1)
+        c_in = np.array([ch.coords(q, qd, c)[0] for q, qd, c in pts[1:]])
+        outs = [nxt.coords(x[:23], x[23:], cc) for x, cc in zip(ex["cap_x"][sl, 0], ex["cap_c"][sl, 0])]
+        c_out = np.array([a for a, _ in outs])
+        ref, _ = nxt.coords(*z_next)
+        per[(g, side)] = dict(ok=bool(ok.all()), J=jacobian(c_in, c_out[1:]), leak=float(max(lk for _, lk in outs[1:])),
+                              restart=float(np.linalg.norm(c_out[0] - ref)),
+                              events=float(np.mean(ex["cap_event"][sl, 0])))
+    out = []
+    for g, (zl, _, zl2, _) in enumerate(sections):
+        L, R = per[(g, "left")], per[(g, "right")]
+        n = L["J"].shape[1]
+        sp = stride_spectrum(L["J"][:n], R["J"][:n])
+        fp, _ = charts[(g, "left")].coords(*zl2)
+        out.append({"spectral_radius": sp["spectral_radius"], "eigenvalues": sp["eigenvalues"],
+                    "valid": L["ok"] and R["ok"], "leak": max(L["leak"], R["leak"]),
+                    "restart_residual": max(L["restart"], R["restart"]), "fixed_point_residual": float(np.linalg.norm(fp)),
+                    "guard_events": 0.5 * (L["events"] + R["events"]), "dim": n, "J_left": L["J"], "J_right": R["J"]})
+    return out
+
+
+def sections_of(cl: dict) -> list:
+    """(z_left, z_right, z_left_next, None) per gait of a closed_loop result (commands filled by the caller)."""
+    out = []
+    for i in range(len(cl["cells"])):
+        z = [(cl["cap_x"][i, s, :23].astype(float), cl["cap_x"][i, s, 23:].astype(float),
+              cl["cap_c"][i, s].astype(float)) for s in range(3)]
+        out.append((z[0], z[1], z[2]))
+    return out
+
+
+def coefficient_residual(m, arrays: dict, i: int, j: int) -> float:
+    """Inverse-dynamics consistency of the library's coefficients of gait (i, j) at each domain's start
+    (tau = 0, where the file holds the full state x0): MuJoCo C's mj_inverse (constraints off) of
+    (x0, qacc = ddq(0)) minus J^T lam(0) (stance sole 5, rods 2, from MuJoCo's Jacobians) against B u(0),
+    over the rows that the file's lam covers (all but the swing springs, held by a force the file does
+    not store). Returned like hzd_jax.gait.check.dynamics_residual_mujoco: the worst of |u_mujoco - u|
+    / motor limit (actuated rows) and |residual| / (gear x limit of the hip pitch) (unactuated rows).
+    Includes the ddq Bézier regression's error at tau = 0 (stat_regression_error_ddq)."""
+    import mujoco
+
+    from ..gait.check import _sole_jacobian
+    from ..gaitlib import bezier
+    from ..model import spec
+    from ..model.mjutil import tendon_jacobian
+
+    d = mujoco.MjData(m)
+    saved = m.opt.disableflags
+    m.opt.disableflags = saved | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    tids = [m.tendon(f"{s}_achilles").id for s in spec.SIDES]
+    act = list(spec.ACTUATED_QVEL)
+    B = np.zeros((m.nv, m.nu))
+    B[act, range(m.nu)] = m.actuator_gear[:, 0]
+    lim = m.actuator_ctrlrange[:, 1]
+    worst = 0.0
+    try:
+        for dom, side in enumerate(spec.SIDES):
+            x0 = np.asarray(arrays["x0"][i, j, dom], float)
+            d.qpos[:], d.qvel[:] = x0[:m.nq], x0[m.nq:]
+            d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
+            d.qacc[:] = bezier.evaluate(np.asarray(arrays["ddq"][i, j, dom], float), 0.0)
+            u = bezier.evaluate(np.asarray(arrays["u"][i, j, dom], float), 0.0)
+            lam = bezier.evaluate(np.asarray(arrays["lam"][i, j, dom], float), 0.0)
+            mujoco.mj_inverse(m, d)
+            J = np.vstack([tendon_jacobian(m, d)[tids], _sole_jacobian(m, d, side)])  # lam order: rods, sole
+            tau_act = d.qfrc_inverse - J.T @ lam
+            u_mj = np.linalg.lstsq(B, tau_act, rcond=None)[0]
+            un = tau_act - B @ u
+            un[act] = 0.0
+            un[list(spec.SPRING_QVEL[spec.other(side)])] = 0.0
+            worst = max(worst, float(np.abs((u_mj - u) / lim).max()),
+                        float(np.abs(un).max() / (m.actuator_gear[2, 0] * lim[2])))
+    finally:
+        m.opt.disableflags = saved
+    return worst
+
+
+# ------------------------------------------------------------------ the command
+def _select(solved: np.ndarray, n: int | None) -> list[tuple[int, int]]:
+    cells = [(int(i), int(j)) for i, j in zip(*np.nonzero(solved))]
+    if n is None or n >= len(cells):
+        return cells
+    if n < 1:
+        raise CertifyError(f"--gaits: expected a positive integer, got {n}")
+    pick = np.unique(np.round(np.linspace(0, len(cells) - 1, n)).astype(int))
+    return [cells[k] for k in pick]
+
+
+def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: float = 20.0,
+            off_grid: int = 0, off_grid_seed: int = 0, eps: float = 1e-3, dims: int | None = None,
+            engine: str = "mjx", chunk: int = 4096, check_mujoco: int = 0,
+            progress=None, command: str | None = None) -> dict:
+    """(Re)compute the certificates `only` (a subset of STAGES) of the gaits of library (all solved, or
+    `gaits` of them spread over the grid) and write the library with them to `out` (default: in place),
+    atomically; certificates not recomputed are kept. off_grid > 0 adds the off-grid check; check_mujoco
+    = K recomputes the spectral radius of K of the gaits with MuJoCo C. Returns the summary dict."""
+    from ..gaitlib.record import CERT_ARRAYS, atomic_savez, load_library_arrays
+    from ..gaitlib.smoothness import smoothness
+    from ..gaitbuild.build import code_version
+
+    say = progress or (lambda s: None)
+    t0 = time.perf_counter()
+    only = tuple(only)
+    bad = [s for s in only if s not in STAGES]
+    if bad:
+        raise CertifyError(f"--only: unknown stage(s) {bad}; expected a subset of {list(STAGES)}")
+    if "stability" in only and "closed_loop" not in only:
+        only = only + ("closed_loop",)  # the orbit's section states come from the closed-loop run
+    if not seconds > 0:
+        raise CertifyError(f"--seconds must be positive, got {seconds}")
+    library = Path(library)
+    arrays, meta = load_library_arrays(library)
+    vx, vy = np.asarray(arrays["vx_axis"], float), np.asarray(arrays["vy_axis"], float)
+    solved = np.asarray(arrays["solved"], bool)
+    if not solved.any():
+        raise CertifyError(f"{library}: no solved gait to certify")
+    cells = _select(solved, gaits)
+    shape = solved.shape
+    cert = {k: np.asarray(arrays[k]) for k in CERT_ARRAYS if k in arrays}
+
+    def put(name, values, dtype=float):
+        a = cert.get(name)
+        if a is None or a.shape != shape:
+            a = np.full(shape, np.nan) if dtype is float else np.full(shape, "", dtype=object)
+        a = np.array(a, dtype=float if dtype is float else object)
+        for (i, j), v in zip(cells, values):
+            a[i, j] = v
+        cert[name] = a if dtype is float else a.astype(str)
+
+    cmeta = dict((meta.get("certificates") or {}))
+    summary = {"library": str(library), "gaits": len(cells), "stages": list(only), "seconds": seconds}
+    runner = None
+    if "nlp" in only:
+        from ..model import assets
+
+        m = assets.load_model("flat")
+        put("cert_id_residual_coef", [coefficient_residual(m, arrays, i, j) for i, j in cells])
+        status = _status_strings(meta, vx, vy)
+        put("cert_nlp_status", [status.get((i, j), "") for i, j in cells], dtype=str)
+        cls = np.broadcast_to((np.abs(vy) < 1e-9)[None, :], shape)
+        sm = smoothness({k: arrays[k] for k in ("alpha", "ddq", "p_xy", "v_xy", "u", "lam")}, solved,
+                        arrays.get("stat_objective"), cls)
+        cert["cert_smooth_deviation"] = sm["deviation"]
+        cert["cert_smooth_objective_deviation"] = sm["objective_deviation"]
+        cmeta["nlp"] = {"smoothness_threshold": sm["threshold"],
+                        "smoothness_outliers": [[float(vx[i]), float(vy[j])] for i, j in sm["outliers"]]}
+        say(f"nlp: {len(cells)} gaits, smoothness outliers {cmeta['nlp']['smoothness_outliers']}")
+    if "closed_loop" in only:
+        runner = Runner(str(library), engine, chunk)
+        commands = np.array([(vx[i], vy[j]) for i, j in cells])
+        starts = [_start(arrays, i, j, runner.m.nq) for i, j in cells]
+        t1 = time.perf_counter()
+        cl = closed_loop(runner, cells, commands, starts, seconds)
+        put("cert_survived", cl["survived"].astype(float))
+        put("cert_velocity_error", cl["velocity_error"])
+        put("cert_output_rms", cl["out_rmse"])
+        put("cert_tau_peak", cl["tau_peak"])
+        cmeta["closed_loop"] = {"seconds": seconds, "engine": engine, "rollouts": len(cells),
+                                "velocity_tolerance": VELOCITY_TOLERANCE, "wall_seconds": time.perf_counter() - t1,
+                                "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
+                                "count": len(cells), "worst_velocity_error": _nanmax(cl["velocity_error"])}
+        say(f"closed loop: {cmeta['closed_loop']['walked']}/{len(cells)} walk {seconds:g} s within "
+            f"{VELOCITY_TOLERANCE} m/s (worst {cmeta['closed_loop']['worst_velocity_error']})")
+    if "stability" in only:
+        ok = [k for k in range(len(cells)) if cl["survived"][k] and cl["n_imp"][k] >= cl["n_cap"] + 2]
+        secs = [(*sections_of(cl)[k], commands[k]) for k in ok]
+        t1 = time.perf_counter()
+        st = stability(runner, secs, eps, dims)
+        rho = np.full(len(cells), np.nan)
+        for k, s in zip(ok, st):
+            rho[k] = s["spectral_radius"] if s["valid"] else np.nan
+        put("cert_spectral_radius", rho)
+        for name, key in (("cert_fixed_point_residual", "fixed_point_residual"), ("cert_poincare_leak", "leak"),
+                          ("cert_restart_residual", "restart_residual")):
+            v = np.full(len(cells), np.nan)
+            for k, s in zip(ok, st):
+                v[k] = s[key]
+            put(name, v)
+        n_dir = st[0]["dim"] if st else 0
+        cmeta["stability"] = {
+            "map": "stride (left step then right step), each step's Jacobian by central differences",
+            "coordinates": "34 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 34 (sub-block)",
+            "eps": eps, "rollouts": len(secs) * 2 * (2 * n_dir + 1), "wall_seconds": time.perf_counter() - t1,
+            "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
+            "worst": _cell_speed(cells, rho, vx, vy),
+            "eigenvalues": {f"{vx[cells[k][0]]:+.2f},{vy[cells[k][1]]:+.2f}": s["eigenvalues"] for k, s in zip(ok, st)},
+            "guard_events": float(np.mean([s["guard_events"] for s in st])) if st else None}
+        say(f"stability: {cmeta['stability']['stable']}/{len(cells)} with spectral radius < 1, "
+            f"max {cmeta['stability']['max_spectral_radius']}")
+        if check_mujoco:
+            cmeta["stability"]["mujoco_check"] = mujoco_check(str(library), cells, commands, starts, seconds, ok, st,
+                                                              check_mujoco, eps, dims, vx, vy)
+            say(f"MuJoCo C check: {cmeta['stability']['mujoco_check']}")
+    if off_grid:
+        runner = runner or Runner(str(library), engine, chunk)
+        cmeta["off_grid"] = off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed)
+        say(f"off grid: {cmeta['off_grid']['walked']}/{off_grid} walk within {VELOCITY_TOLERANCE} m/s")
+    cmeta.update(date=time.strftime("%Y-%m-%dT%H:%M:%S%z"), code_version=code_version(), command=command,
+                 wall_seconds=time.perf_counter() - t0)
+    meta["certificates"] = cmeta
+    new = {k: v for k, v in arrays.items()}
+    new.update(cert)
+    new["meta"] = np.array(json.dumps(meta, default=float))
+    dest = Path(out) if out else library
+    atomic_savez(dest, new)
+    summary.update(out=str(dest), certificates={k: v for k, v in cmeta.items() if k != "code_version"},
+                   wall_seconds=time.perf_counter() - t0)
+    return summary
+
+
+def _nanmax(a):
+    a = np.asarray(a, float)
+    return float(np.nanmax(a)) if np.isfinite(a).any() else None
+
+
+def _cell_speed(cells, v, vx, vy):
+    v = np.asarray(v, float)
+    if not np.isfinite(v).any():
+        return None
+    k = int(np.nanargmax(v))
+    return [float(vx[cells[k][0]]), float(vy[cells[k][1]])]
+
+
+def _start(arrays, i, j, nq):
+    x0 = np.asarray(arrays["x0"][i, j, 0], float)
+    q = x0[:nq].copy()
+    q[3:7] /= np.linalg.norm(q[3:7])
+    return q, x0[nq:].copy()
+
+
+def _status_strings(meta, vx, vy) -> dict:
+    """(i, j) -> the solver status of the attempt that produced each gait (from the build's record in meta)."""
+    out = {}
+    for g in ((meta.get("build") or {}).get("gaits") or []):
+        i = int(np.argmin(np.abs(vx - g["vx"])))
+        j = int(np.argmin(np.abs(vy - g["vy"])))
+        att = [a for a in g.get("attempts", []) if a.get("success")]
+        att = [a for a in att if a.get("replaced")] or att
+        if att:
+            out[(i, j)] = str(att[-1].get("status") or "")
+    return out
+
+
+def off_grid_check(runner: Runner, arrays, n: int, seconds: float, seed: int = 0) -> dict:
+    """n commands uniform in the grid's box (seeded), each walked from the nearest gait's initial state,
+    one batched run: counts and the worst velocity error."""
+    vx, vy = np.asarray(arrays["vx_axis"], float), np.asarray(arrays["vy_axis"], float)
+    rng = np.random.default_rng(seed)
+    cmds = np.stack([rng.uniform(vx[0], vx[-1], n), rng.uniform(vy[0], vy[-1], n)], 1)
+    starts = [runner.spec.initial_state(c) for c in cmds]
+    t1 = time.perf_counter()
+    cols, ex = runner.run(seconds, starts, [runner.params(c) for c in cmds], cmds)
+    verr = np.where(cols["survived"] & (ex["n_judged"] > 0), ex["verr_max"], np.nan)
+    walks = cols["survived"] & (np.nan_to_num(verr, nan=np.inf) <= VELOCITY_TOLERANCE)
+    worst = [cmds[k].tolist() for k in np.nonzero(~walks)[0][:20]]
+    return {"commands": int(n), "seed": seed, "seconds": seconds, "survived": int(cols["survived"].sum()),
+            "walked": int(walks.sum()), "fraction": float(walks.mean()), "worst_velocity_error": _nanmax(verr),
+            "failed_commands": worst, "wall_seconds": time.perf_counter() - t1}
+
+
+def mujoco_check(library, cells, commands, starts, seconds, ok, st, k: int, eps, dims, vx, vy) -> list[dict]:
+    """The spectral radius of k of the certified gaits recomputed with MuJoCo C (closed loop for the
+    section states, then the perturbed one-step rollouts), against the MJX value."""
+    r = Runner(library, "mujoco")
+    pick = [ok[p] for p in np.unique(np.round(np.linspace(0, len(ok) - 1, k)).astype(int))] if ok else []
+    out = []
+    for g in pick:
+        cl = closed_loop(r, [cells[g]], commands[g:g + 1], [starts[g]], seconds)
+        if not (cl["survived"][0] and cl["n_imp"][0] >= cl["n_cap"] + 2):
+            out.append({"vx": float(vx[cells[g][0]]), "vy": float(vy[cells[g][1]]), "mujoco": None})
+            continue
+        s = stability(r, [(*sections_of(cl)[0], commands[g])], eps, dims)[0]
+        out.append({"vx": float(vx[cells[g][0]]), "vy": float(vy[cells[g][1]]), "mujoco": s["spectral_radius"],
+                    "mjx": st[ok.index(g)]["spectral_radius"]})
+    return out
+
+
+__all__ = ["certify", "SectionController", "SectionParams", "Runner", "closed_loop", "stability", "sections_of",
+           "coefficient_residual", "off_grid_check", "mujoco_check", "capture_index", "CertifyError",
+           "VELOCITY_TOLERANCE", "STAGES"]

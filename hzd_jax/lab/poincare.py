@@ -1,0 +1,216 @@
+"""The step-to-step (Poincaré) return map of the closed loop, linearized by finite differences (NumPy + MuJoCo C).
+
+The closed loop's state at a step's start (the controller's impact: swing foot down, legs swapped) is
+
+    z = (qpos (23), qvel (22), v_bar_{k-1} (2), v_int (2))
+
+(the robot and the controller's memory that carries over an impact: the previous step's average
+velocity, which selects the next step's gait, and the velocity regulator's integral). The map
+linearized is the **stride map** P = P_R o P_L: P_L takes the state at a left-stance step's start to
+the next (right-stance) step's start, P_R back to the next left-stance start. Each one-step map is
+linearized on its own (one impact per perturbed rollout, no impact inside it whose time
+quantization could enter the differences) and the two Jacobians are multiplied. The stride map is
+the return map of every gait: the one-step map with a left/right mirror returns only for the
+symmetric vy = 0 gaits (the mirror image of a vy != 0 gait's right step is the left step of the gait
+at -vy). Its eigenvalues are the orbit's Floquet multipliers per stride (two steps).
+
+Reduced coordinates (a Chart at a section state z*, all in the *aligned* frame of `align`: base x,
+y = 0 and pelvis yaw = 0, because the closed loop is invariant to translations and yaw on flat
+ground, directions whose multiplier is 1 by symmetry):
+  - positions: the tangent directions dq (22, MuJoCo's qvel space) that keep the stance sole's
+    height and pitch and both achilles rods' lengths (the position constraints active at a step's
+    start, from MuJoCo C's site and tendon Jacobians) and are orthogonal to base x, y and yaw:
+    22 - 4 - 3 = 15 directions;
+  - velocities: the dqd (22) in the null space of the velocity constraints (stance sole x, y, z,
+    pitch, yaw and the rods): 22 - 7 = 15 directions;
+  - the controller's v_bar_{k-1} and v_int: 4.
+34 coordinates, an orthonormal basis E (48 x 34) from SVDs. A perturbed state is z* moved along E
+then projected back onto the constraints (Gauss-Newton on the position constraints, minimum-norm
+velocity correction), and its coordinates are *measured* (E^T of its difference to z*), so the
+Jacobian J = dOut dIn^-1 of central differences does not assume the projection is exact. The
+deviation of an output state outside span(E) is reported as `leak`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..model import spec
+
+N_CTRL = 4  # v_bar_{k-1} (2), v_int (2)
+
+
+def _yaw(q):
+    w, x, y, z = q[3:7]
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def align(q, qd):
+    """(qpos, qvel) moved to base x = y = 0 and rotated about the vertical so that the pelvis yaw is 0
+    (the base's world linear velocity rotated with it; its body-frame angular velocity and the joints
+    unchanged)."""
+    import mujoco
+
+    q, qd = np.array(q, float), np.array(qd, float)
+    psi = _yaw(q)
+    rz = np.array([np.cos(-psi / 2), 0.0, 0.0, np.sin(-psi / 2)])
+    quat = np.zeros(4)
+    mujoco.mju_mulQuat(quat, rz, q[3:7])
+    q[0:2] = 0.0
+    q[3:7] = quat / np.linalg.norm(quat)
+    c, s = np.cos(-psi), np.sin(-psi)
+    qd[0:2] = [c * qd[0] - s * qd[1], s * qd[0] + c * qd[1]]
+    return q, qd
+
+
+def _constraints(m, d, side: str):
+    """(phi_pos (4,), J_pos (4, nv), J_vel (7, nv)) at d's qpos: stance sole z and ZYX pitch and the
+    two achilles lengths (positions); stance sole x, y, z, pitch, yaw and the rods (velocities)."""
+    import mujoco
+
+    from ..gait.check import _sole_jacobian
+    from ..model.mjutil import tendon_jacobian
+
+    mujoco.mj_fwdPosition(m, d)
+    sid = m.site(f"{side}_sole").id
+    R = d.site_xmat[sid].reshape(3, 3)
+    pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
+    tids = [m.tendon(f"{s}_achilles").id for s in spec.SIDES]
+    Js = _sole_jacobian(m, d, side)
+    Jt = tendon_jacobian(m, d)[tids]
+    phi = np.r_[d.site_xpos[sid, 2], pitch, d.ten_length[tids]]
+    return phi, np.vstack([Js[[2, 3]], Jt]), np.vstack([Js, Jt])
+
+
+def _null(A, tol=1e-9):
+    _, s, vt = np.linalg.svd(A)
+    rank = int(np.sum(s > tol * max(s[0], 1.0)))
+    return vt[rank:].T
+
+
+@dataclasses.dataclass
+class Chart:
+    """Reduced coordinates at a section state (aligned): q (23,), qd (22,), c (4,) = (v_bar, v_int);
+    side: the stance leg ('left'/'right'); E (48, n) orthonormal basis (columns: positions, then
+    velocities, then the controller's 4)."""
+
+    m: object
+    side: str
+    q: np.ndarray
+    qd: np.ndarray
+    c: np.ndarray
+    E: np.ndarray
+    n_pos: int
+    n_vel: int
+
+    @classmethod
+    def at(cls, m, side: str, q, qd, c) -> "Chart":
+        import mujoco
+
+        q, qd = align(q, qd)
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        _, Jp, Jv = _constraints(m, d, side)
+        nv = m.nv
+        R = d.xmat[m.body("pelvis").id].reshape(3, 3)  # free joint of the pelvis: angular dq in its frame
+        cyc = np.zeros((3, nv))
+        cyc[0, 0] = cyc[1, 1] = 1.0
+        cyc[2, 3:6] = R.T @ np.array([0.0, 0.0, 1.0])
+        Nq, Nv = _null(np.vstack([Jp, cyc])), _null(Jv)
+        E = np.zeros((2 * nv + N_CTRL, Nq.shape[1] + Nv.shape[1] + N_CTRL))
+        E[:nv, :Nq.shape[1]] = Nq
+        E[nv:2 * nv, Nq.shape[1]:Nq.shape[1] + Nv.shape[1]] = Nv
+        E[2 * nv:, Nq.shape[1] + Nv.shape[1]:] = np.eye(N_CTRL)
+        return cls(m, side, q, qd, np.asarray(c, float), E, Nq.shape[1], Nv.shape[1])
+
+    @property
+    def dim(self) -> int:
+        return self.E.shape[1]
+
+    def delta(self, q, qd, c) -> np.ndarray:
+        """(48,) difference of state (q, qd, c) (aligned here) to the chart's state."""
+        import mujoco
+
+        q, qd = align(q, qd)
+        dq = np.zeros(self.m.nv)
+        mujoco.mj_differentiatePos(self.m, dq, 1.0, self.q, q)
+        return np.r_[dq, qd - self.qd, np.asarray(c, float) - self.c]
+
+    def coords(self, q, qd, c) -> tuple[np.ndarray, float]:
+        """(reduced coordinates (dim,), leak: the relative size of the part outside span(E))."""
+        dlt = self.delta(q, qd, c)
+        a = self.E.T @ dlt
+        n = np.linalg.norm(dlt)
+        return a, float(np.linalg.norm(dlt - self.E @ a) / n) if n > 0 else 0.0
+
+    def point(self, a, project: bool = True):
+        """(q, qd, c) of the state at reduced coordinates a (dim,); with project, moved back onto the
+        constraints (positions: Gauss-Newton on the 4 position constraints; velocities: the
+        minimum-norm change that keeps the velocity constraints' values of the chart state)."""
+        import mujoco
+
+        m, nv = self.m, self.m.nv
+        dlt = self.E @ np.asarray(a, float)
+        q = self.q.copy()
+        mujoco.mj_integratePos(m, q, dlt[:nv], 1.0)
+        qd = self.qd + dlt[nv:2 * nv]
+        c = self.c + dlt[2 * nv:]
+        if project:
+            d = mujoco.MjData(m)
+            d.qpos[:] = self.q
+            phi0, _, Jv0 = _constraints(m, d, self.side)
+            for _ in range(3):
+                d.qpos[:] = q
+                phi, Jp, _ = _constraints(m, d, self.side)
+                mujoco.mj_integratePos(m, q, -np.linalg.pinv(Jp) @ (phi - phi0), 1.0)
+            d.qpos[:] = q
+            _, _, Jv = _constraints(m, d, self.side)
+            qd = qd - np.linalg.pinv(Jv) @ (Jv @ qd - Jv0 @ self.qd)
+        return q, qd, c
+
+
+def perturbations(chart: Chart, eps, dims: int | None = None):
+    """Central-difference pairs along the first `dims` basis directions (default all): list of 2 x dims
+    states (q, qd, c), ordered (+e_0, -e_0, +e_1, ...). eps: a scalar or (dim,) step per coordinate."""
+    n = chart.dim if dims is None else min(int(dims), chart.dim)
+    eps = np.broadcast_to(np.asarray(eps, float), (chart.dim,))
+    out = []
+    for i in range(n):
+        for sgn in (1.0, -1.0):
+            a = np.zeros(chart.dim)
+            a[i] = sgn * eps[i]
+            out.append(chart.point(a))
+    return out
+
+
+def default_eps(chart: Chart, scale: float = 1e-3) -> np.ndarray:
+    """Steps per coordinate: `scale` for positions [m, rad] and v_int [m], 5 x scale for velocities [m/s, rad/s]
+    and v_bar [m/s]."""
+    e = np.full(chart.dim, scale)
+    e[chart.n_pos:chart.n_pos + chart.n_vel] = 5 * scale
+    e[chart.n_pos + chart.n_vel:chart.n_pos + chart.n_vel + 2] = 5 * scale
+    return e
+
+
+def jacobian(c_in: np.ndarray, c_out: np.ndarray) -> np.ndarray:
+    """The Jacobian from central differences: c_in (2n, n_in), c_out (2n, n_out) the measured coordinates
+    of the perturbed inputs and of their images, rows paired (+, -). Returns (n_out, n) dOut dIn^-1 with
+    dIn restricted to the first n input coordinates (n = n_in for a full set)."""
+    dI = (c_in[0::2] - c_in[1::2])  # (n, n_in)
+    dO = (c_out[0::2] - c_out[1::2])  # (n, n_out)
+    n = dI.shape[0]
+    return np.linalg.solve(dI[:, :n], dO).T
+
+
+def stride_spectrum(J_left: np.ndarray, J_right: np.ndarray, k: int = 6) -> dict:
+    """Eigenvalues of the stride map J_right @ J_left: spectral_radius, and the k largest in modulus as
+    [re, im] pairs."""
+    lam = np.linalg.eigvals(J_right @ J_left)
+    lam = lam[np.argsort(-np.abs(lam))]
+    return {"spectral_radius": float(np.abs(lam[0])), "eigenvalues": [[float(v.real), float(v.imag)] for v in lam[:k]],
+            "all": lam}
+
+
+__all__ = ["Chart", "align", "perturbations", "default_eps", "jacobian", "stride_spectrum", "N_CTRL"]
