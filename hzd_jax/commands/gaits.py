@@ -6,7 +6,9 @@
     hzd gaits polish CONFIG [--tol 0.02] [--max-rounds 4] [--tries 2] [--json]
                                               (the polish stage alone: re-solve gaits continuation
                                               left on a worse optimum)
-    hzd gaits info LIBRARY [--json]
+    hzd gaits info LIBRARY [--json]           (solver statistics, smoothness, certificates)
+    hzd gaits certify LIBRARY [--out LIBRARY2] [--only nlp,closed_loop,stability] [--gaits N]
+                              [--seconds 20] [--off-grid N] [--check-mujoco K] [--json]
     hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
 
 `build` runs every stage of the config (hzd_jax.gaitbuild.build): continuation solves (of the
@@ -94,6 +96,28 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_certify(args) -> int:
+    from hzd_jax.cli import emit
+    from hzd_jax.gaitlib.summary import format_summary, library_file_summary
+    from hzd_jax.lab.certify import certify
+
+    only = tuple(x.strip() for x in args.only.split(",") if x.strip()) if args.only else ("nlp", "closed_loop", "stability")
+    argv = ["hzd", "gaits", "certify", args.library] + [x for k, v in (
+        ("--out", args.out), ("--only", args.only), ("--gaits", args.gaits), ("--seconds", args.seconds),
+        ("--off-grid", args.off_grid or None), ("--check-mujoco", args.check_mujoco or None), ("--engine", args.engine))
+        if v is not None for x in (k, str(v))]
+    r = certify(args.library, out=args.out, only=only, gaits=args.gaits, seconds=args.seconds, off_grid=args.off_grid,
+                engine=args.engine, chunk=args.chunk, check_mujoco=args.check_mujoco, eps=args.eps,
+                progress=lambda m: print(m, file=sys.stderr, flush=True), command=shlex.join(argv))
+    s = library_file_summary(r["out"])
+    r["summary"] = {k: s[k] for k in ("smoothness", "certificates")}
+    emit(r, args.json, format_summary(s) + f"\nwrote {r['out']} ({r['wall_seconds']:.0f} s)")
+    cert = s["certificates"]
+    ok = all(c.get("walked", 1) == c.get("checked", 1) for c in [cert.get("closed_loop") or {}]) and \
+        all(c.get("stable", 1) == c.get("checked", 1) for c in [cert.get("stability") or {}])
+    return 0 if ok else 1
+
+
 def _cmd_plot(args) -> int:
     from hzd_jax.cli import emit
     from hzd_jax.gaitlib.plots import plot_library
@@ -142,7 +166,25 @@ def register(subparsers) -> None:
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_info)
 
-    a = g.add_parser("plot", help="the paper's Fig. 4 and Fig. 5 for a library file")
+    a = g.add_parser("certify", help="(re)compute a library file's per-gait certificates: NLP and inverse dynamics, "
+                                     "closed-loop walking, orbital stability (Poincare map); written into the file")
+    a.add_argument("library", help="library file (.npz), built here or elsewhere")
+    a.add_argument("--out", default=None, help="write the certified library here (default: rewrite LIBRARY in place)")
+    a.add_argument("--only", default=None, help="comma-separated stages among nlp,closed_loop,stability (default all; "
+                   "stability runs closed_loop too: its orbit comes from that run)")
+    a.add_argument("--gaits", type=int, default=None, help="certify N gaits spread over the grid (default: every solved gait)")
+    a.add_argument("--seconds", type=float, default=20.0, help="closed-loop (and off-grid) run length [s]")
+    a.add_argument("--off-grid", type=int, default=0, help="also walk N random commands inside the grid's box")
+    a.add_argument("--check-mujoco", type=int, default=0,
+                   help="recompute the spectral radius of K gaits with MuJoCo C (one by one, slow: minutes per gait)")
+    a.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx", help="rollout engine (mujoco: one by one)")
+    a.add_argument("--chunk", type=int, default=4096, help="MJX robots per batched call")
+    a.add_argument("--eps", type=float, default=1e-3, help="finite-difference step of the Poincare map (positions; "
+                   "velocities 5x)")
+    a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    a.set_defaults(func=_cmd_certify)
+
+    a = g.add_parser("plot", help="the paper's Fig. 4 and Fig. 5 for a library file (and its certificates)")
     a.add_argument("library", help="library file (.npz)")
     a.add_argument("--out", required=True, help="output folder")
     a.add_argument("--domain", type=int, choices=(0, 1), default=0, help="stance domain: 0 left, 1 right")

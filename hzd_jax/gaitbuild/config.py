@@ -50,11 +50,14 @@ class GridAxis:
 class PolishConfig:
     """The polish stage (hzd_jax.gaitbuild.polish): a gait whose objective exceeds its neighbours'
     prediction by more than `tol` (relative) is re-solved from up to `tries` neighbours per round,
-    for at most `max_rounds` rounds."""
+    for at most `max_rounds` rounds. A gait whose coefficients deviate from its neighbours'
+    interpolation by more than `smooth` typical neighbour steps (hzd_jax.gaitlib.smoothness) is
+    re-solved too, warm-started from the other side (0, the default: off; 2.0 flags the shipped library's 10 vx >= 1.1 edge gaits)."""
 
     tol: float = 0.02
     max_rounds: int = 4
     tries: int = 2
+    smooth: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,10 +154,10 @@ def _dotted(where: str, key: str, v) -> str:
 
 
 def polish_config(p, where: str = "config", key: str = "polish", **override) -> PolishConfig:
-    """Validate a polish mapping {tol, max_rounds, tries} (missing keys: defaults; `override` entries
+    """Validate a polish mapping {tol, max_rounds, tries, smooth} (missing keys: defaults; `override` entries
     that are not None replace the mapping's)."""
-    if not isinstance(p, dict) or set(p) - {"tol", "max_rounds", "tries"}:
-        raise _err(where, key, "null or a mapping with keys tol, max_rounds, tries", p)
+    if not isinstance(p, dict) or set(p) - {"tol", "max_rounds", "tries", "smooth"}:
+        raise _err(where, key, "null or a mapping with keys tol, max_rounds, tries, smooth", p)
     p = {**p, **{k: v for k, v in override.items() if v is not None}}
     tol = p.get("tol", PolishConfig.tol)
     if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not (np.isfinite(tol) and tol > 0):
@@ -163,7 +166,11 @@ def polish_config(p, where: str = "config", key: str = "polish", **override) -> 
         v = p.get(k, getattr(PolishConfig, k))
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise _err(where, f"{key}.{k}", "an integer >= 1", v)
-    return PolishConfig(float(tol), p.get("max_rounds", PolishConfig.max_rounds), p.get("tries", PolishConfig.tries))
+    smooth = p.get("smooth", PolishConfig.smooth)
+    if not isinstance(smooth, (int, float)) or isinstance(smooth, bool) or not (np.isfinite(smooth) and smooth >= 0):
+        raise _err(where, f"{key}.smooth", "a deviation threshold >= 0 in neighbour steps (0: off)", smooth)
+    return PolishConfig(float(tol), p.get("max_rounds", PolishConfig.max_rounds), p.get("tries", PolishConfig.tries),
+                        float(smooth))
 
 
 def config_from_dict(d: dict, where: str = "config", base: Path | None = None) -> BuildConfig:

@@ -23,6 +23,14 @@ until no gait changes (a fixed gait changes its neighbours' predictions). Every 
 appended to the gait's status file with `"polish": true` (so a rerun does not retry a source),
 gait files are written atomically, and the library file is assembled at the end as by
 `hzd gaits build`: an interrupted polish resumes by running it again (or the build command).
+
+The same rounds also re-solve *smoothness outliers* (`smooth` > 0): gaits whose coefficients deviate
+from their neighbours' interpolation by more than `smooth` typical neighbour steps
+(hzd_jax.gaitlib.smoothness; the seams where continuation crossed from one problem structure to
+another). Their warm starts come "from the other side": the same-class neighbours other than the one
+continuation warm-started them from, the opposite neighbour first. Such a re-solve replaces the gait
+when it improves the objective as above, or when it halves the gait's deviation at an objective no
+more than `tol` worse.
 """
 
 from __future__ import annotations
@@ -33,7 +41,10 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from ..gaitlib.record import GaitRecord
+import numpy as np
+
+from ..gaitlib.record import COEF_FIELDS, GaitRecord
+from ..gaitlib.smoothness import smoothness
 from .build import (Frontier, _append_attempt, _flock, _now, _open_build_dir, _write_json_atomic, assemble,
                     build_lock, gait_path, gait_stem, read_status, record_run, resolve_solver, scan, status_path)
 from .config import BuildConfig, PolishConfig, polish_config
@@ -66,6 +77,31 @@ def find_outliers(objective: dict, cls: dict, tol: float) -> list[tuple[tuple[in
             out.append(((i, j), pred, excess))
     out.sort(key=lambda t: -t[2])
     return out
+
+
+def smooth_outliers(coefs: dict, shape, threshold: float) -> dict:
+    """{(i, j): deviation} of the gaits in coefs {(i, j): {field: array}} above threshold (0: none)."""
+    if threshold <= 0 or not coefs:
+        return {}
+    solved = np.zeros(shape, bool)
+    arr = {}
+    for f in COEF_FIELDS:
+        a = np.full(tuple(shape) + np.shape(next(iter(coefs.values()))[f]), np.nan)
+        for ij, c in coefs.items():
+            a[ij] = c[f]
+            solved[ij] = True
+        arr[f] = a
+    sm = smoothness(arr, solved, threshold=threshold)
+    return {ij: float(sm["deviation"][ij]) for ij in sm["outliers"]}
+
+
+def _other_side_first(ij, warm_from, neighbours):
+    """neighbours ordered for a smoothness re-solve: the one opposite to warm_from (the neighbour continuation
+    started from) first, warm_from itself last."""
+    if warm_from is None:
+        return list(neighbours)
+    opp = (2 * ij[0] - warm_from[0], 2 * ij[1] - warm_from[1])
+    return sorted(neighbours, key=lambda n: (n == tuple(warm_from), n != opp))
 
 
 def _rewrite_mirror(bd: Path, rec: GaitRecord, model) -> bool:
@@ -123,26 +159,39 @@ def polish_gaits(cfg: BuildConfig, bd: Path, fr: Frontier, pcfg: PolishConfig,
     resynced = mirror_build_dir(bd, cfg.vx_axis, cfg.vy_axis, write_missing=False, progress=say)
     solve = resolve_solver(cfg.solver)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    objective, cls, mirrored = {}, {}, set()
+    objective, cls, mirrored, coefs, warm_of = {}, {}, set(), {}, {}
     for ij in fr.solved:
         rec = GaitRecord.load(gait_path(bd, *fr.speed(ij)))
         objective[ij], cls[ij] = float(rec.stats["objective"]), problem_class(rec)
+        coefs[ij] = {f: np.asarray(getattr(rec, f)) for f in COEF_FIELDS}
+        w = rec.meta.get("build_warm_from")
+        warm_of[ij] = fr.index(*w) if w is not None else None
         if rec.stats.get("mirrored_from") is not None:
             mirrored.add(ij)
+    shape = (len(cfg.vx_axis), len(cfg.vy_axis))
+    smooth_before = smooth_outliers(coefs, shape, pcfg.smooth)
     model = load_model("flat")
     replaced, attempts, rounds = [], 0, 0
     for rounds in range(1, max_rounds + 1):
         changed = False
         todo = [o for o in find_outliers(objective, cls, tol) if o[0] not in mirrored]
+        rough = {ij: d for ij, d in smooth_outliers(coefs, shape, pcfg.smooth).items()
+                 if ij not in mirrored and ij not in {o[0] for o in todo}}
         say(f"polish round {rounds}: {len(todo)} outlier(s) " +
-            ", ".join(f"{fr.speed(ij)} {objective[ij]:.4f} vs {p:.4f} (+{100 * e:.1f} %)" for ij, p, e in todo))
+            ", ".join(f"{fr.speed(ij)} {objective[ij]:.4f} vs {p:.4f} (+{100 * e:.1f} %)" for ij, p, e in todo)
+            + (f"; {len(rough)} smoothness outlier(s) " + ", ".join(f"{fr.speed(ij)} {d:.1f}" for ij, d in rough.items())
+               if rough else ""))
+        todo += [(ij, None, None) for ij in rough]
         for ij, pred, excess in todo:
             vx, vy = fr.speed(ij)
             sp = status_path(bd, vx, vy)
             tried = {tuple(a["warm_from"]) for a in read_status(sp).get("attempts", [])
                      if a.get("polish") and a.get("warm_from") is not None}
             sources = sorted((n for n in fr.neighbours(ij) if n in objective and cls[n] == cls[ij]
-                              and fr.speed(n) not in tried), key=lambda n: objective[n])[:tries]
+                              and fr.speed(n) not in tried), key=lambda n: objective[n])
+            if ij in rough:
+                sources = _other_side_first(ij, warm_of.get(ij), sources)
+            sources = sources[:tries]
             best = None
             for n in sources:
                 warm = list(fr.speed(n))
@@ -166,7 +215,13 @@ def polish_gaits(cfg: BuildConfig, bd: Path, fr: Frontier, pcfg: PolishConfig,
                 _append_attempt(sp, vx, vy, att)
                 say(f"  ({vx:+.2f}, {vy:+.2f}) warm from {tuple(warm)}: {att.get('status') or att.get('error')} "
                     f"it={att.get('iterations')} obj={att.get('objective')} (was {objective[ij]:.4f})")
-            if best is not None and best[0].stats["objective"] < objective[ij] * (1 - tol / 10):
+            better = best is not None and best[0].stats["objective"] < objective[ij] * (1 - tol / 10)
+            if best is not None and not better and ij in rough and best[0].stats["objective"] <= objective[ij] * (1 + tol):
+                trial = dict(coefs)
+                trial[ij] = {f: np.asarray(getattr(best[0], f)) for f in COEF_FIELDS}
+                dev_new = smooth_outliers(trial, shape, 1e-12).get(ij, 0.0)
+                better = dev_new < 0.5 * rough[ij]
+            if better:
                 rec, warm = best
                 rec.meta["build_warm_from"] = warm
                 with _flock(bd / "locks" / f"{gait_stem(vx, vy)}.lock"):
@@ -181,17 +236,26 @@ def polish_gaits(cfg: BuildConfig, bd: Path, fr: Frontier, pcfg: PolishConfig,
                                  "objective_after": float(rec.stats["objective"]), "warm_from": warm,
                                  "predicted": pred, "mirror_rewritten": _rewrite_mirror(bd, rec, model)})
                 objective[ij] = float(rec.stats["objective"])
+                coefs[ij] = {f: np.asarray(getattr(rec, f)) for f in COEF_FIELDS}
+                warm_of[ij] = fr.index(*warm)
+                replaced[-1]["smooth_deviation_before"] = rough.get(ij)
                 mi = fr.index(vx, -vy)
                 if replaced[-1]["mirror_rewritten"] and mi is not None:
                     objective[mi] = objective[ij]
+                    m_rec = GaitRecord.load(gait_path(bd, vx, -vy))
+                    coefs[mi] = {f: np.asarray(getattr(m_rec, f)) for f in COEF_FIELDS}
                 changed = True
         if not changed:
             break
     left = [{"vx": fr.speed(ij)[0], "vy": fr.speed(ij)[1], "objective": objective[ij], "predicted": p,
              "excess": e} for ij, p, e in find_outliers(objective, cls, tol)]
+    smooth_left = smooth_outliers(coefs, shape, pcfg.smooth)
     return {"tol": tol, "max_rounds": max_rounds, "tries": tries, "rounds": rounds, "attempts": attempts,
+            "smooth": pcfg.smooth,
+            "smooth_outliers_before": [[*fr.speed(ij), d] for ij, d in smooth_before.items()],
+            "smooth_outliers_left": [[*fr.speed(ij), d] for ij, d in smooth_left.items()],
             "replaced": replaced, "outliers_left": left, "mirrors_resynced": [list(v) for v in resynced],
             "wall_seconds": time.perf_counter() - t0}
 
 
-__all__ = ["polish", "polish_gaits", "find_outliers", "problem_class"]
+__all__ = ["polish", "polish_gaits", "find_outliers", "problem_class", "smooth_outliers"]

@@ -8,6 +8,11 @@ rows 0 and 1, MuJoCo qvel space: world frame) at the same phases.
 Both are drawn for one stance domain (default 0 = left stance). Values come from the
 library's Bézier coefficients (alpha, ddq) evaluated at tau; unsolved gaits are blank. A
 library with a single value on one speed axis gets line plots against the other speed.
+
+fig_certificates.png (grids with two speed axes): maps over (vx, vy) of the smoothness deviation
+(hzd_jax.gaitlib.smoothness, outliers circled) and of every certificate the file carries
+(hzd gaits certify: closed-loop velocity error, output RMS, peak torque, spectral radius, the
+inverse-dynamics residuals); gaits that did not walk are crossed.
 """
 
 from __future__ import annotations
@@ -98,6 +103,49 @@ def _line_figure(rows, speed, speed_name, taus, title, path):
     return _save(fig, path)
 
 
+#: Certificate maps of fig_certificates.png: (array, title).
+CERT_PANELS = (("cert_velocity_error", "velocity error [m/s]"), ("cert_spectral_radius", "spectral radius (stride map)"),
+               ("cert_output_rms", "output tracking RMS"), ("cert_tau_peak", "peak joint torque [N m]"),
+               ("stat_dynamics_residual_mujoco", "mj_inverse residual (nodes)"),
+               ("cert_id_residual_coef", "mj_inverse residual (coefficients)"))
+
+
+def plot_certificates(arrays: dict, path) -> Path:
+    """The smoothness and certificate maps of a library's arrays (two speed axes) into path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .record import COEF_FIELDS
+    from .smoothness import smoothness
+
+    vx, vy = np.asarray(arrays["vx_axis"], float), np.asarray(arrays["vy_axis"], float)
+    solved = np.asarray(arrays["solved"], bool)
+    cls = np.broadcast_to((np.abs(vy) < 1e-9)[None, :], solved.shape)
+    sm = smoothness({k: arrays[k] for k in COEF_FIELDS}, solved, arrays.get("stat_objective"), cls)
+    panels = [("smoothness deviation [neighbour steps]", sm["deviation"])]
+    panels += [(t, np.where(solved, np.asarray(arrays[k], float), np.nan)) for k, t in CERT_PANELS
+               if k in arrays and np.isfinite(np.asarray(arrays[k], float)).any()]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4), squeeze=False, constrained_layout=True)
+    X, Y = np.meshgrid(vx, vy, indexing="ij")
+    fell = solved & ("cert_survived" in arrays) & (np.nan_to_num(np.asarray(arrays.get("cert_survived", np.ones_like(X)),
+                                                                              float), nan=1.0) < 0.5)
+    for ax, (title, z) in zip(axes[0], panels):
+        pc = ax.pcolormesh(X, Y, np.ma.masked_invalid(z), shading="nearest", cmap="viridis")
+        fig.colorbar(pc, ax=ax, shrink=0.85)
+        if title.startswith("smoothness"):
+            for i, j in sm["outliers"]:
+                ax.plot(vx[i], vy[j], "o", mfc="none", mec="r", ms=9)
+        if fell.any():
+            ax.plot(X[fell], Y[fell], "rx")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("vx [m/s]")
+    axes[0, 0].set_ylabel("vy [m/s]")
+    fig.suptitle("gait certificates")
+    return _save(fig, path)
+
+
 def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus=TAUS,
                  model_hash: str | None = None) -> dict:
     """Write fig4_outputs.png and fig5_base_acceleration.png (and their data, figures_data.npz)
@@ -128,6 +176,9 @@ def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus
         p4 = _line_figure([(lb, sq(z)) for lb, z in f4], speed, name, taus, t4, out_dir / "fig4_outputs.png")
         p5 = _line_figure([(lb, sq(z)) for lb, z in f5], speed, name, taus, t5,
                           out_dir / "fig5_base_acceleration.png")
+    files = [str(p4), str(p5)]
+    if len(vx) > 1 and len(vy) > 1:
+        files.append(str(plot_certificates(arrays, out_dir / "fig_certificates.png")))
     data = {"vx": vx, "vy": vy, "tau": np.asarray(taus, float)}
     data.update({n: z for n, (_, z) in zip(FIG4_OUTPUTS, f4)})
     data.update({("base_x_acceleration", "base_y_acceleration")[i]: z for i, (_, z) in enumerate(f5)})
@@ -135,5 +186,5 @@ def plot_library(library: str | Path, out_dir: str | Path, domain: int = 0, taus
 
     pd = atomic_savez(out_dir / "figures_data.npz", data)
     ranges = {k: [float(np.nanmin(v)), float(np.nanmax(v))] for k, v in data.items() if k not in ("vx", "vy", "tau")}
-    return {"library": str(library), "files": [str(p4), str(p5), str(pd)], "solved": int(solved.sum()),
+    return {"library": str(library), "files": files + [str(pd)], "solved": int(solved.sum()),
             "count": int(solved.size), "domain": side, "tau": list(map(float, taus)), "ranges": ranges}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .record import load_library_arrays
+from .record import CERT_ARRAYS, COEF_FIELDS, load_library_arrays
 
 
 def distribution(values) -> dict:
@@ -45,7 +45,72 @@ def library_file_summary(path: str | Path, model_hash: str | None = None) -> dic
     s["built_by"] = {"command": run.get("command"), "wall_seconds": run.get("wall_seconds"),
                      "wall_seconds_all_runs": b.get("wall_seconds_all_runs"), "runs": b.get("runs"),
                      "date": b.get("date")}
+    s["smoothness"], s["certificates"], s["gaits"] = certificate_summary(arrays, meta)
     return s
+
+
+#: Certificate rows of the `hzd gaits info` table: (array, label, format).
+CERT_ROWS = (("stat_dynamics_residual_mujoco", "id_residual_nodes", ".1e"), ("cert_id_residual_coef", "id_residual_coef", ".1e"),
+             ("cert_smooth_deviation", "smooth_deviation", ".2f"), ("cert_velocity_error", "velocity_error [m/s]", ".3f"),
+             ("cert_output_rms", "output_rms", ".4f"), ("cert_tau_peak", "tau_peak [N m]", ".0f"),
+             ("cert_spectral_radius", "spectral_radius", ".3f"))
+
+
+def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
+    """(smoothness {threshold, outliers, deviation distribution} computed from the coefficients,
+    certificates {array: distribution over the solved gaits, walked, stable, stored settings}, per-gait
+    rows [{vx, vy, solved, objective, max_constraint_violation, <certificate>...}])."""
+    from .smoothness import smoothness
+
+    vx, vy = np.asarray(arrays["vx_axis"], float), np.asarray(arrays["vy_axis"], float)
+    solved = np.asarray(arrays["solved"], bool)
+    cls = np.broadcast_to((np.abs(vy) < 1e-9)[None, :], solved.shape)
+    sm = smoothness({k: arrays[k] for k in COEF_FIELDS}, solved, arrays.get("stat_objective"), cls)
+    smooth = {"threshold": sm["threshold"], "deviation": distribution(sm["deviation"][solved]),
+              "outliers": [[float(vx[i]), float(vy[j]), float(sm["deviation"][i, j]), str(sm["worst_field"][i, j])]
+                           for i, j in sm["outliers"]]}
+    cm = dict(meta.get("certificates") or {})
+    cert = {k: distribution(np.asarray(arrays[k], float)[solved]) for k, _, _ in CERT_ROWS
+            if k in arrays and arrays[k].dtype.kind == "f"}
+    if "cert_survived" in arrays:
+        sv, ve = np.asarray(arrays["cert_survived"], float), np.asarray(arrays["cert_velocity_error"], float)
+        done = solved & np.isfinite(sv)
+        tol = (cm.get("closed_loop") or {}).get("velocity_tolerance", 0.05)
+        cert["closed_loop"] = {"checked": int(done.sum()), "survived": int((sv[done] > 0).sum()),
+                               "walked": int(((sv > 0) & (np.nan_to_num(ve, nan=np.inf) <= tol))[done].sum()),
+                               "velocity_tolerance": tol, "seconds": (cm.get("closed_loop") or {}).get("seconds")}
+    if "cert_spectral_radius" in arrays:
+        rho = np.asarray(arrays["cert_spectral_radius"], float)
+        done = solved & np.isfinite(rho)
+        cert["stability"] = {"checked": int(done.sum()), "stable": int((rho[done] < 1).sum()),
+                             "max_spectral_radius": float(rho[done].max()) if done.any() else None,
+                             "mujoco_check": (cm.get("stability") or {}).get("mujoco_check")}
+    if cm.get("off_grid"):
+        cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",
+                                                               "worst_velocity_error")}
+    if cm:
+        cert["certified"] = {"date": cm.get("date"), "command": cm.get("command")}
+    rows = []
+    for i in range(len(vx)):
+        for j in range(len(vy)):
+            r = {"vx": float(vx[i]), "vy": float(vy[j]), "solved": bool(solved[i, j])}
+            for k in ("objective", "max_constraint_violation", "dynamics_residual_mujoco"):
+                a = arrays.get(f"stat_{k}")
+                if a is not None:
+                    r[k] = _num(a[i, j])
+            r["smooth_deviation"] = _num(sm["deviation"][i, j])
+            r["smooth_objective_deviation"] = _num(sm["objective_deviation"][i, j])
+            for k in CERT_ARRAYS:
+                if k in arrays and k not in ("cert_smooth_deviation", "cert_smooth_objective_deviation"):
+                    v = arrays[k][i, j]
+                    r[k[5:]] = str(v) if arrays[k].dtype.kind == "U" else _num(v)
+            rows.append(r)
+    return smooth, cert, rows
+
+
+def _num(v):
+    v = float(v)
+    return v if np.isfinite(v) else None
 
 
 def format_summary(s: dict) -> str:
@@ -62,6 +127,28 @@ def format_summary(s: dict) -> str:
                    ("max_constraint_violation", ".2e"), ("attempts", ".0f")):
         d = s.get(k) or {}
         lines.append(f"  {k:<26}" + "".join(f"{f(d.get(q), fmt):>11}" for q in ("min", "median", "mean", "p90", "max")))
+    cert = s.get("certificates") or {}
+    for k, label, fmt in CERT_ROWS:
+        d = cert.get(k)
+        if d and d.get("n"):
+            lines.append(f"  {label:<26}" + "".join(f"{f(d.get(q), fmt):>11}" for q in ("min", "median", "mean", "p90", "max")))
+    sm = s.get("smoothness")
+    if sm is not None:
+        lines.append(f"  smoothness: {len(sm['outliers'])} outlier(s) above {sm['threshold']:g} neighbour steps"
+                     + (": " + ", ".join(f"({a:+.2f}, {b:+.2f}) {d:.1f} [{w}]" for a, b, d, w in sm["outliers"][:8])
+                        if sm["outliers"] else ""))
+    if cert.get("closed_loop"):
+        c = cert["closed_loop"]
+        lines.append(f"  closed loop ({f(c.get('seconds'), 'g')} s): walked {c['walked']}/{c['checked']} within "
+                     f"{c['velocity_tolerance']} m/s, survived {c['survived']}/{c['checked']}")
+    if cert.get("stability"):
+        c = cert["stability"]
+        lines.append(f"  stability: spectral radius < 1 for {c['stable']}/{c['checked']}, max "
+                     f"{f(c.get('max_spectral_radius'), '.3f')}")
+    if cert.get("off_grid"):
+        c = cert["off_grid"]
+        lines.append(f"  off grid: {c['walked']}/{c['commands']} random commands walk {f(c.get('seconds'), 'g')} s within "
+                     f"the tolerance ({100 * (c.get('fraction') or 0):.1f} %)")
     bb, cv = s.get("built_by") or {}, s.get("code_version") or {}
     if bb.get("command") or bb.get("wall_seconds") is not None:
         lines.append(f"  built by: {bb.get('command') or '-'} ({f(bb.get('wall_seconds'), '.0f')} s; "

@@ -19,7 +19,8 @@ y = 0 and pelvis yaw = 0, because the closed loop is invariant to translations a
 ground, directions whose multiplier is 1 by symmetry):
   - positions: the tangent directions dq (22, MuJoCo's qvel space) that keep the stance sole's
     height and pitch and both achilles rods' lengths (the position constraints active at a step's
-    start, from MuJoCo C's site and tendon Jacobians) and are orthogonal to base x, y and yaw:
+    start, from MuJoCo C's site and tendon Jacobians) and leave base x, y and the pelvis yaw
+    unchanged to first order (so that `align` is the identity on them to first order):
     22 - 4 - 3 = 15 directions;
   - velocities: the dqd (22) in the null space of the velocity constraints (stance sole x, y, z,
     pitch, yaw and the rods): 22 - 7 = 15 directions;
@@ -114,10 +115,14 @@ class Chart:
         d.qpos[:] = q
         _, Jp, Jv = _constraints(m, d, side)
         nv = m.nv
-        R = d.xmat[m.body("pelvis").id].reshape(3, 3)  # free joint of the pelvis: angular dq in its frame
-        cyc = np.zeros((3, nv))
+        cyc = np.zeros((3, nv))  # the gradients of base x, y and pelvis yaw (what `align` sets to 0)
         cyc[0, 0] = cyc[1, 1] = 1.0
-        cyc[2, 3:6] = R.T @ np.array([0.0, 0.0, 1.0])
+        h = 1e-7
+        for k in range(3, 6):
+            qq, e = q.copy(), np.zeros(nv)
+            e[k] = h
+            mujoco.mj_integratePos(m, qq, e, 1.0)
+            cyc[2, k] = (_yaw(qq) - _yaw(q)) / h
         Nq, Nv = _null(np.vstack([Jp, cyc])), _null(Jv)
         E = np.zeros((2 * nv + N_CTRL, Nq.shape[1] + Nv.shape[1] + N_CTRL))
         E[:nv, :Nq.shape[1]] = Nq

@@ -1,0 +1,275 @@
+"""Gait certificates (hzd_jax.lab.certify, hzd_jax.lab.poincare) and the smoothness criterion
+(hzd_jax.gaitlib.smoothness). Fast tier: analytic cases and the file format; slow tier: rollouts."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SINGLE = ROOT / "gaits" / "single"
+
+
+# ----------------------------------------------------------------------------- smoothness
+def _smooth_grid(n=7, m=5, seed=0):
+    """Coefficient arrays that are smooth (quadratic) functions of (vx, vy), with random per-entry weights."""
+    from hzd_jax.gaitlib.record import COEF_SHAPES
+
+    rng = np.random.default_rng(seed)
+    vx, vy = np.linspace(-0.6, 1.2, n), np.linspace(-0.4, 0.4, m)
+    X, Y = np.meshgrid(vx, vy, indexing="ij")
+    coefs = {}
+    for f, shp in COEF_SHAPES.items():
+        a, b, c, d = (rng.normal(size=shp) for _ in range(4))
+        coefs[f] = (a[None, None] + b[None, None] * X[..., None, None, None] + c[None, None] * Y[..., None, None, None]
+                    + 0.3 * d[None, None] * (X ** 2 + Y * X)[..., None, None, None])
+    return coefs, np.ones((n, m), bool), 1.0 + 0.2 * X ** 2 + 0.1 * Y ** 2
+
+
+def test_smoothness_finds_a_planted_outlier_and_nothing_on_a_smooth_grid():
+    from hzd_jax.gaitlib.smoothness import DEFAULT_THRESHOLD, smoothness
+
+    coefs, solved, obj = _smooth_grid()
+    s = smoothness(coefs, solved, obj)
+    assert s["outliers"] == []
+    assert np.nanmax(s["deviation"]) < 0.5 * DEFAULT_THRESHOLD  # second differences of a quadratic: small
+    assert np.nanmax(np.abs(s["objective_deviation"])) < 0.02
+    for ij in ((3, 2), (6, 1)):  # interior, and on the vx = max edge (judged along vy only)
+        bad = {k: v.copy() for k, v in coefs.items()}
+        bad["alpha"][ij] += 4.0 * s["scale"]["alpha"] * np.sign(np.random.default_rng(1).normal(size=bad["alpha"][ij].shape))
+        o = smoothness(bad, solved, obj)
+        assert o["outliers"] == [ij] and o["worst_field"][ij] == "alpha"
+    # an unsolved gait is neither judged nor used as a neighbour
+    solved2 = solved.copy()
+    solved2[3, 2] = False
+    bad["alpha"][3, 2] = np.nan
+    assert (3, 2) not in smoothness(bad, solved2)["outliers"]
+
+
+def test_smooth_outliers_of_polish_use_the_same_criterion():
+    from hzd_jax.gaitbuild.polish import _other_side_first, smooth_outliers
+
+    coefs, solved, _ = _smooth_grid(5, 4)
+    per = {(i, j): {f: coefs[f][i, j] for f in coefs} for i in range(5) for j in range(4)}
+    assert smooth_outliers(per, (5, 4), 2.0) == {}
+    per[(2, 1)]["lam"] = per[(2, 1)]["lam"] + 50.0
+    assert list(smooth_outliers(per, (5, 4), 2.0)) == [(2, 1)]
+    assert smooth_outliers(per, (5, 4), 0.0) == {}  # off
+    # warm starts from the other side: the neighbour opposite to continuation's source first, that source last
+    assert _other_side_first((2, 1), (1, 1), [(1, 1), (2, 0), (3, 1), (2, 2)]) == [(3, 1), (2, 0), (2, 2), (1, 1)]
+
+
+# ----------------------------------------------------------------------------- Poincaré machinery
+@pytest.fixture(scope="module")
+def charts():
+    from hzd_jax.gaitlib.record import GaitRecord
+    from hzd_jax.lab.poincare import Chart
+    from hzd_jax.model import assets
+
+    m = assets.load_model("flat")
+    r = GaitRecord.load(SINGLE / "gait_vx+0.50_vy+0.00.npz")
+    zl = (r.x0[0, :23], r.x0[0, 23:], np.array([0.5, 0.0, 0.01, -0.01]))
+    zr = (r.x0[1, :23], r.x0[1, 23:], np.array([0.5, 0.0, 0.0, 0.02]))
+    return m, Chart.at(m, "left", *zl), Chart.at(m, "right", *zr)
+
+
+def test_perturbations_are_feasible_and_measured(charts):
+    from hzd_jax.lab.poincare import _constraints, default_eps, perturbations
+
+    m, ch, _ = charts
+    import mujoco
+
+    assert (ch.dim, ch.n_pos, ch.n_vel) == (34, 15, 15)
+    assert np.allclose(ch.E.T @ ch.E, np.eye(34), atol=1e-10)
+    d = mujoco.MjData(m)
+    d.qpos[:] = ch.q
+    phi0, _, Jv0 = _constraints(m, d, "left")
+    eps = default_eps(ch)
+    pts = perturbations(ch, eps)
+    C = []
+    for q, qd, c in pts:
+        d.qpos[:] = q
+        phi, _, Jv = _constraints(m, d, "left")
+        assert np.abs(phi - phi0).max() < 1e-10  # stance sole height, pitch and both rods kept
+        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # stance sole and rod velocities kept
+        C.append(ch.coords(q, qd, c)[0])
+    dI = np.array(C)[0::2] - np.array(C)[1::2]
+    assert np.allclose(np.diag(dI), 2 * eps, rtol=1e-3)  # the projection moves a step by < 0.1 %
+
+
+def test_poincare_machinery_recovers_a_linear_maps_eigenvalues(charts):
+    """A known linear stride map fed through the perturbations, the charts, the differences and the eigen-solve."""
+    from hzd_jax.lab.poincare import default_eps, jacobian, perturbations, stride_spectrum
+
+    _, L, R = charts
+    rng = np.random.default_rng(3)
+    lam = rng.uniform(-0.3, 0.3, 34)
+    S = np.linalg.qr(rng.normal(size=(34, 34)))[0]  # orthogonal: the eigenvalues are well conditioned
+    # a real matrix with these eigenvalues: block-diagonal real form, conjugated by S
+    D = np.diag(np.r_[0.83, -0.6, 0.0, 0.0, lam[4:]])
+    D[2:4, 2:4] = [[0.5, 0.4], [-0.4, 0.5]]
+    A_total = S @ D @ S.T
+    B = rng.normal(size=(34, 34)) + 3 * np.eye(34)  # left step; the right step is A_total B^-1
+    maps = {"left": (L, R, B), "right": (R, L, A_total @ np.linalg.inv(B))}
+    J = {}
+    for side, (ch, nxt, A) in maps.items():
+        pts = perturbations(ch, default_eps(ch))
+        c_in = np.array([ch.coords(*p)[0] for p in pts])
+        outs = [nxt.point(A @ a, project=False) for a in c_in]  # the "rollout": the map in coordinates
+        c_out = np.array([nxt.coords(*o)[0] for o in outs])
+        J[side] = jacobian(c_in, c_out)
+        # exact up to the charts' second-order terms, which central differences leave at O(eps^2) ~ 1e-5
+        assert np.abs(J[side] - A).max() < 1e-4 * np.abs(A).max()
+    sp = stride_spectrum(J["left"], J["right"])
+    assert abs(sp["spectral_radius"] - 0.83) < 1e-3
+    got = sorted(np.abs(sp["all"]))[::-1][:4]
+    assert np.allclose(got, [0.83, np.hypot(0.5, 0.4), np.hypot(0.5, 0.4), 0.6], atol=1e-3)
+
+
+def test_capture_index():
+    from hzd_jax.lab.certify import CertifyError, capture_index
+
+    assert capture_index(20.0) == 46  # impacts 46..48 of at least 49 in 20 s
+    assert capture_index(2.0) == 2
+    assert capture_index(2.0) % 2 == 0
+    with pytest.raises(CertifyError, match="too short"):
+        capture_index(1.0)
+
+
+# ----------------------------------------------------------------------------- file format and info
+def _library(tmp_path, names=("gait_vx+0.00_vy+0.00.npz", "gait_vx+0.50_vy+0.00.npz")):
+    from hzd_jax.gaitlib.record import GaitRecord, save_library
+
+    recs = [GaitRecord.load(SINGLE / n) for n in names]
+    vx = [r.vx for r in recs]
+    return save_library(tmp_path / "lib.npz", vx, [0.0], {(k, 0): r for k, r in enumerate(recs)},
+                        {"model_hash": recs[0].meta.get("model_hash")})
+
+
+def test_library_without_certificates_loads_and_reports_none(tmp_path):
+    from hzd_jax.gaitlib.library import load_library
+    from hzd_jax.gaitlib.summary import format_summary, library_file_summary
+
+    p = _library(tmp_path)
+    load_library(p)
+    s = library_file_summary(p)
+    assert set(s["certificates"]) == {"stat_dynamics_residual_mujoco"}  # the build's own, from the gait files
+    assert s["smoothness"]["outliers"] == []
+    assert "closed loop" not in format_summary(s) and "spectral" not in format_summary(s)
+    assert [g["vx"] for g in s["gaits"]] == [0.0, 0.5]
+
+
+def test_certificates_are_stored_kept_and_shown(tmp_path):
+    """certify --only nlp on a 2 x 1 library; then closed-loop/stability arrays written as certify writes them
+    are read back by info (table and JSON), the controller's loader and the plots."""
+    from hzd_jax.gaitlib.library import load_library
+    from hzd_jax.gaitlib.record import atomic_savez, load_library_arrays
+    from hzd_jax.gaitlib.summary import format_summary, library_file_summary
+    from hzd_jax.lab.certify import certify
+
+    p = _library(tmp_path)
+    out = tmp_path / "cert.npz"
+    r = certify(p, out=out, only=("nlp",))
+    assert r["out"] == str(out) and not (tmp_path / f".{out.name}.part").exists()
+    arrays, meta = load_library_arrays(out)
+    res = arrays["cert_id_residual_coef"]
+    # the coefficients at tau = 0 are consistent with MuJoCo's inverse dynamics up to the ddq regression
+    assert np.all(np.isfinite(res)) and res.max() < 0.05
+    assert list(arrays["cert_nlp_status"].ravel()) == ["", ""]  # single-gait files carry no build record
+    assert meta["certificates"]["nlp"]["smoothness_outliers"] == []
+    arrays["cert_survived"] = np.array([[1.0], [0.0]])
+    arrays["cert_velocity_error"] = np.array([[0.02], [np.nan]])
+    arrays["cert_spectral_radius"] = np.array([[0.4], [np.nan]])
+    meta["certificates"]["closed_loop"] = {"seconds": 20.0, "velocity_tolerance": 0.05}
+    arrays["meta"] = np.array(json.dumps(meta))
+    atomic_savez(out, arrays)
+    load_library(out)  # the controller's loader ignores certificates
+    s = library_file_summary(out)
+    c = s["certificates"]
+    assert c["closed_loop"] == {"checked": 2, "survived": 1, "walked": 1, "velocity_tolerance": 0.05, "seconds": 20.0}
+    assert c["stability"]["checked"] == 1 and c["stability"]["max_spectral_radius"] == 0.4
+    assert s["gaits"][0]["spectral_radius"] == 0.4 and s["gaits"][1]["velocity_error"] is None
+    txt = format_summary(s)
+    assert "walked 1/2 within 0.05 m/s" in txt and "spectral radius < 1 for 1/1, max 0.400" in txt
+    json.dumps(s, default=float)
+    # a later certify of another stage keeps these
+    certify(out, only=("nlp",))
+    assert load_library_arrays(out)[0]["cert_spectral_radius"][0, 0] == 0.4
+
+
+def test_certify_rejects_bad_options(tmp_path):
+    from hzd_jax.lab.certify import CertifyError, certify
+
+    with pytest.raises(CertifyError, match="--only"):
+        certify(tmp_path / "missing.npz", only=("nlp", "walk"))
+    with pytest.raises(CertifyError, match="--gaits"):
+        certify(_library(tmp_path), only=("nlp",), gaits=0)
+
+
+# ----------------------------------------------------------------------------- rollouts (slow)
+@pytest.mark.slow
+def test_section_controller_matches_summarize_and_restarts(tmp_path):
+    """MuJoCo C, one gait, 4 s: the in-run step-averaged velocity error equals hzd_jax.sim.metrics.summarize's
+    on the recorded run; a one-step restart from a recorded step start reproduces the next one."""
+    from hzd_jax.interface import CONTROL_DT
+    from hzd_jax.lab.certify import Runner, capture_index
+    from hzd_jax.lab.poincare import Chart
+    from hzd_jax.sim import engine as eng
+    from hzd_jax.sim.metrics import summarize
+
+    p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
+    r = Runner(str(p), "mujoco")
+    seconds = 4.0
+    q0, qd0 = r.spec.initial_state(np.array([0.5, 0.0]))
+    setup = eng.make_setup(r.m, r.ids, seconds, 1.0 / CONTROL_DT, record_extra=True)
+    n_cap = capture_index(seconds)
+    robot = eng.robot_inputs(r.params([0.5, 0.0], n_cap=n_cap), [0.5, 0.0], r.mass)
+    met, traj = eng.rollout_mujoco(r.m, setup, r.ctl, robot, q0, qd0)
+    assert bool(met.alive)
+    s = summarize(traj, CONTROL_DT, seconds)
+    ex = {k: np.asarray(v)[-1] for k, v in traj.extra.items()}
+    assert s["n_steps_judged"] == int(ex["n_judged"]) > 0
+    assert abs(s["velocity_error"] - float(ex["verr_max"])) < 2e-3
+    # the recorded step starts are states at impacts: the controller swapped legs at cap_k
+    imp = np.nonzero(np.asarray(traj.impact))[0]
+    assert list(ex["cap_k"]) == [int(imp[n_cap - 1 + i]) for i in range(3)]
+    zl = (ex["cap_x"][0, :23].astype(float), ex["cap_x"][0, 23:].astype(float), ex["cap_c"][0].astype(float))
+    zr = (ex["cap_x"][1, :23].astype(float), ex["cap_x"][1, 23:].astype(float), ex["cap_c"][1].astype(float))
+    chl, chr_ = Chart.at(r.m, "left", *zl), Chart.at(r.m, "right", *zr)
+    cols, ex1 = r.run(0.5, [(chl.q, chl.qd)], [r.params([0.5, 0.0], v_last=chl.c[:2], v_int=chl.c[2:], n_cap=1)],
+                      [[0.5, 0.0]])
+    a, _ = chr_.coords(ex1["cap_x"][0, 0, :23], ex1["cap_x"][0, 0, 23:], ex1["cap_c"][0, 0])
+    assert np.linalg.norm(a) < 0.05  # sub-millisecond shift of the controller's phase at the restart
+
+
+@pytest.mark.slow
+def test_certify_one_gait_mjx_and_off_grid(tmp_path):
+    """MJX (the batched engine), one gait: 4 s closed loop, the full 34-coordinate stride map, 2 off-grid commands."""
+    from hzd_jax.gaitlib.record import load_library_arrays
+    from hzd_jax.lab.certify import certify
+
+    p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
+    r = certify(p, only=("closed_loop", "stability"), seconds=4.0, off_grid=2, chunk=256)
+    arrays, meta = load_library_arrays(p)
+    c = meta["certificates"]
+    assert arrays["cert_survived"][0, 0] == 1.0 and arrays["cert_velocity_error"][0, 0] < 0.05
+    rho = arrays["cert_spectral_radius"][0, 0]
+    assert 0.0 < rho < 1.0
+    assert c["stability"]["rollouts"] == 2 * (2 * 34 + 1)
+    assert arrays["cert_poincare_leak"][0, 0] < 0.05 and arrays["cert_restart_residual"][0, 0] < 0.05
+    assert c["off_grid"]["commands"] == 2 and c["off_grid"]["survived"] == 2
+    assert r["certificates"]["stability"]["max_spectral_radius"] == rho
+
+
+@pytest.mark.slow
+def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
+    """The stride map's spectral radius of one gait from MJX against MuJoCo C (independent physics code)."""
+    from hzd_jax.lab.certify import certify
+
+    p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
+    r = certify(p, only=("closed_loop", "stability"), seconds=4.0, check_mujoco=1, chunk=256)
+    (chk,) = r["certificates"]["stability"]["mujoco_check"]
+    assert chk["mujoco"] is not None and abs(chk["mujoco"] - chk["mjx"]) < 0.05 + 0.1 * chk["mujoco"]
