@@ -82,19 +82,19 @@ def test_perturbations_are_feasible_and_measured(charts):
     m, ch, _ = charts
     import mujoco
 
-    assert (ch.dim, ch.n_pos, ch.n_vel) == (34, 15, 15)
-    assert np.allclose(ch.E.T @ ch.E, np.eye(34), atol=1e-10)
+    assert (ch.dim, ch.n_pos, ch.n_vel) == (33, 14, 15)
+    assert np.allclose(ch.E.T @ ch.E, np.eye(33), atol=1e-10)
     d = mujoco.MjData(m)
     d.qpos[:] = ch.q
-    phi0, _, Jv0 = _constraints(m, d, "left")
+    phi0, _, Jv0, low = _constraints(m, d, "left")
     eps = default_eps(ch)
     pts = perturbations(ch, eps)
     C = []
     for q, qd, c in pts:
         d.qpos[:] = q
-        phi, _, Jv = _constraints(m, d, "left")
-        assert np.abs(phi - phi0).max() < 1e-10  # stance sole height, pitch and both rods kept
-        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # stance sole and rod velocities kept
+        phi, _, Jv, _ = _constraints(m, d, "left", low)
+        assert np.abs(phi - phi0).max() < 1e-10  # old stance sole height, pitch, both rods and the guard kept
+        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # old stance sole and rod velocities kept
         C.append(ch.coords(q, qd, c)[0])
     dI = np.array(C)[0::2] - np.array(C)[1::2]
     assert np.allclose(np.diag(dI), 2 * eps, rtol=1e-3)  # the projection moves a step by < 0.1 %
@@ -106,13 +106,13 @@ def test_poincare_machinery_recovers_a_linear_maps_eigenvalues(charts):
 
     _, L, R = charts
     rng = np.random.default_rng(3)
-    lam = rng.uniform(-0.3, 0.3, 34)
-    S = np.linalg.qr(rng.normal(size=(34, 34)))[0]  # orthogonal: the eigenvalues are well conditioned
+    lam = rng.uniform(-0.3, 0.3, 33)
+    S = np.linalg.qr(rng.normal(size=(33, 33)))[0]  # orthogonal: the eigenvalues are well conditioned
     # a real matrix with these eigenvalues: block-diagonal real form, conjugated by S
     D = np.diag(np.r_[0.83, -0.6, 0.0, 0.0, lam[4:]])
     D[2:4, 2:4] = [[0.5, 0.4], [-0.4, 0.5]]
     A_total = S @ D @ S.T
-    B = rng.normal(size=(34, 34)) + 3 * np.eye(34)  # left step; the right step is A_total B^-1
+    B = rng.normal(size=(33, 33)) + 3 * np.eye(33)  # left step; the right step is A_total B^-1
     maps = {"left": (L, R, B), "right": (R, L, A_total @ np.linalg.inv(B))}
     J = {}
     for side, (ch, nxt, A) in maps.items():
@@ -258,7 +258,7 @@ def test_certify_one_gait_mjx_and_off_grid(tmp_path):
     assert arrays["cert_survived"][0, 0] == 1.0 and arrays["cert_velocity_error"][0, 0] < 0.05
     rho = arrays["cert_spectral_radius"][0, 0]
     assert 0.0 < rho < 1.0
-    assert c["stability"]["rollouts"] == 2 * (2 * 34 + 1)
+    assert c["stability"]["rollouts"] == 2 * (2 * 33 + 1)
     assert arrays["cert_poincare_leak"][0, 0] < 0.05 and arrays["cert_restart_residual"][0, 0] < 0.05
     assert c["off_grid"]["commands"] == 2 and c["off_grid"]["survived"] == 2
     assert r["certificates"]["stability"]["max_spectral_radius"] == rho

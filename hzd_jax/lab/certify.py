@@ -17,7 +17,7 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     metrics, hzd_jax.sim.metrics.finalize).
   - stability: the eigenvalues of the stride (Poincaré) map at the closed loop's periodic orbit
     (hzd_jax.lab.poincare: the map, its reduced coordinates and why). The orbit's section states are
-    the closed-loop run's left- and right-stance step starts near its end; every gait's 2 x 2 x 34
+    the closed-loop run's left- and right-stance step starts near its end; every gait's 2 x 2 x 33
     central-difference rollouts of one step each (plus one unperturbed restart per section) run in
     one batched MJX call (chunked). A step start is the control step at which the controller
     declares the impact; the state recorded there is interpolated to the guard's zero crossing
@@ -288,7 +288,7 @@ def closed_loop(runner: Runner, cells, commands, starts, seconds: float) -> dict
 def stability(runner: Runner, sections: list, eps_scale: float = 1e-3, dims: int | None = None) -> list[dict]:
     """The stride map's spectrum at each orbit of `sections`: a list of (z_left, z_right, z_left_next, command),
     each z = (qpos (23,), qvel (22,), c (4,)) a left / right / next left step start. All perturbed
-    one-step rollouts of all orbits run in one batched call. dims < 34 restricts the differences to the
+    one-step rollouts of all orbits run in one batched call. dims < 33 restricts the differences to the
     first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
     from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum
 
@@ -493,7 +493,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         n_dir = st[0]["dim"] if st else 0
         cmeta["stability"] = {
             "map": "stride (left step then right step), each step's Jacobian by central differences",
-            "coordinates": "34 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 34 (sub-block)",
+            "coordinates": "33 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 33 (sub-block)",
             "eps": eps, "rollouts": len(secs) * 2 * (2 * n_dir + 1), "wall_seconds": time.perf_counter() - t1,
             "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
             "worst": _cell_speed(cells, rho, vx, vy),

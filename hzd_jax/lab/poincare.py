@@ -14,18 +14,20 @@ the return map of every gait: the one-step map with a left/right mirror returns 
 symmetric vy = 0 gaits (the mirror image of a vy != 0 gait's right step is the left step of the gait
 at -vy). Its eigenvalues are the orbit's Floquet multipliers per stride (two steps).
 
-Reduced coordinates (a Chart at a section state z*, all in the *aligned* frame of `align`: base x,
-y = 0 and pelvis yaw = 0, because the closed loop is invariant to translations and yaw on flat
-ground, directions whose multiplier is 1 by symmetry):
-  - positions: the tangent directions dq (22, MuJoCo's qvel space) that keep the stance sole's
-    height and pitch and both achilles rods' lengths (the position constraints active at a step's
-    start, from MuJoCo C's site and tendon Jacobians) and leave base x, y and the pelvis yaw
-    unchanged to first order (so that `align` is the identity on them to first order):
-    22 - 4 - 3 = 15 directions;
-  - velocities: the dqd (22) in the null space of the velocity constraints (stance sole x, y, z,
-    pitch, yaw and the rods): 22 - 7 = 15 directions;
+The section is the guard's zero crossing (the recorded state is interpolated to it, see
+hzd_jax.lab.certify): the new stance foot touches down, still moving, the old stance foot is flat on
+the ground. Reduced coordinates (a Chart at a section state z*, all in the *aligned* frame of
+`align`: base x, y = 0 and pelvis yaw = 0, because the closed loop is invariant to translations and
+yaw on flat ground, directions whose multiplier is 1 by symmetry):
+  - positions: the tangent directions dq (22, MuJoCo's qvel space) that keep the old stance sole's
+    height and pitch, both achilles rods' lengths and the guard (the touching foot's lowest point at
+    the old sole's height) (from MuJoCo C's site and tendon Jacobians), and leave base x, y and the
+    pelvis yaw unchanged to first order (so that `align` is the identity on them to first order):
+    22 - 5 - 3 = 14 directions;
+  - velocities: the dqd (22) in the null space of the velocity constraints (old stance sole x, y, z,
+    pitch, yaw and the rods; the touching foot's velocity is free): 22 - 7 = 15 directions;
   - the controller's v_bar_{k-1} and v_int: 4.
-34 coordinates, an orthonormal basis E (48 x 34) from SVDs. A perturbed state is z* moved along E
+33 coordinates, an orthonormal basis E (48 x 33) from SVDs. A perturbed state is z* moved along E
 then projected back onto the constraints (Gauss-Newton on the position constraints, minimum-norm
 velocity correction), and its coordinates are *measured* (E^T of its difference to z*), so the
 Jacobian J = dOut dIn^-1 of central differences does not assume the projection is exact. The
@@ -66,23 +68,36 @@ def align(q, qd):
     return q, qd
 
 
-def _constraints(m, d, side: str):
-    """(phi_pos (4,), J_pos (4, nv), J_vel (7, nv)) at d's qpos: stance sole z and ZYX pitch and the
-    two achilles lengths (positions); stance sole x, y, z, pitch, yaw and the rods (velocities)."""
+def _lowest_site(m, d, side: str) -> int:
+    """Site id of the lower of the toe and heel points of a foot."""
+    ids = [m.site(f"{side}_{k}").id for k in ("toe", "heel")]
+    return ids[int(np.argmin(d.site_xpos[ids, 2]))]
+
+
+def _constraints(m, d, side: str, low: int | None = None):
+    """(phi_pos (5,), J_pos (5, nv), J_vel (7, nv), low) at d's qpos, at the start of a `side`-stance step
+    (the touch-down of the `side` foot, the other foot still flat on the ground): the other sole's z and
+    ZYX pitch, the two achilles lengths and the guard (height of the `side` foot's lowest point `low`
+    above the other sole) for positions; the other sole's x, y, z, pitch, yaw and the rods for velocities
+    (the touching foot is still moving down)."""
     import mujoco
 
     from ..gait.check import _sole_jacobian
     from ..model.mjutil import tendon_jacobian
 
     mujoco.mj_fwdPosition(m, d)
-    sid = m.site(f"{side}_sole").id
+    old = spec.other(side)
+    sid = m.site(f"{old}_sole").id
     R = d.site_xmat[sid].reshape(3, 3)
     pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
     tids = [m.tendon(f"{s}_achilles").id for s in spec.SIDES]
-    Js = _sole_jacobian(m, d, side)
+    Js = _sole_jacobian(m, d, old)
     Jt = tendon_jacobian(m, d)[tids]
-    phi = np.r_[d.site_xpos[sid, 2], pitch, d.ten_length[tids]]
-    return phi, np.vstack([Js[[2, 3]], Jt]), np.vstack([Js, Jt])
+    low = _lowest_site(m, d, side) if low is None else low
+    jp = np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, None, low)
+    phi = np.r_[d.site_xpos[sid, 2], pitch, d.ten_length[tids], d.site_xpos[low, 2] - d.site_xpos[sid, 2]]
+    return phi, np.vstack([Js[[2, 3]], Jt, jp[2] - Js[2]]), np.vstack([Js, Jt]), low
 
 
 def _null(A, tol=1e-9):
@@ -105,6 +120,7 @@ class Chart:
     E: np.ndarray
     n_pos: int
     n_vel: int
+    low: int
 
     @classmethod
     def at(cls, m, side: str, q, qd, c) -> "Chart":
@@ -113,7 +129,7 @@ class Chart:
         q, qd = align(q, qd)
         d = mujoco.MjData(m)
         d.qpos[:] = q
-        _, Jp, Jv = _constraints(m, d, side)
+        _, Jp, Jv, low = _constraints(m, d, side)
         nv = m.nv
         cyc = np.zeros((3, nv))  # the gradients of base x, y and pelvis yaw (what `align` sets to 0)
         cyc[0, 0] = cyc[1, 1] = 1.0
@@ -128,7 +144,7 @@ class Chart:
         E[:nv, :Nq.shape[1]] = Nq
         E[nv:2 * nv, Nq.shape[1]:Nq.shape[1] + Nv.shape[1]] = Nv
         E[2 * nv:, Nq.shape[1] + Nv.shape[1]:] = np.eye(N_CTRL)
-        return cls(m, side, q, qd, np.asarray(c, float), E, Nq.shape[1], Nv.shape[1])
+        return cls(m, side, q, qd, np.asarray(c, float), E, Nq.shape[1], Nv.shape[1], low)
 
     @property
     def dim(self) -> int:
@@ -165,13 +181,13 @@ class Chart:
         if project:
             d = mujoco.MjData(m)
             d.qpos[:] = self.q
-            phi0, _, Jv0 = _constraints(m, d, self.side)
+            phi0, _, Jv0, _ = _constraints(m, d, self.side, self.low)
             for _ in range(3):
                 d.qpos[:] = q
-                phi, Jp, _ = _constraints(m, d, self.side)
+                phi, Jp, _, _ = _constraints(m, d, self.side, self.low)
                 mujoco.mj_integratePos(m, q, -np.linalg.pinv(Jp) @ (phi - phi0), 1.0)
             d.qpos[:] = q
-            _, _, Jv = _constraints(m, d, self.side)
+            _, _, Jv, _ = _constraints(m, d, self.side, self.low)
             qd = qd - np.linalg.pinv(Jv) @ (Jv @ qd - Jv0 @ self.qd)
         return q, qd, c
 
