@@ -5,7 +5,8 @@ kill with another library is refused before it runs anything).
 The memory estimate (per rollout, documented constants; deliberately rough, it only has to catch
 sizes off by orders of magnitude):
     host:   HOST_BYTES_PER_ROLLOUT for the parameter dict, plan entry and result row of every rollout
-    device: per batched slot (chunk_size of them, padded): the MJX state times DEVICE_STATE_FACTOR
+    device: per batched slot (chunk_size of them, padded; none for chunk_size 'auto', which fits the
+            batch to the free memory itself): the MJX state times DEVICE_STATE_FACTOR
             (XLA temporaries, controller state) plus the recorded frames (nq + nv + nu float32 each)
 and a sweep may use at most MEMORY_FRACTION of the host's RAM / the device's memory.
 """
@@ -56,7 +57,9 @@ def estimate_bytes(cfg, n_rollouts: int | None = None) -> tuple[int, int]:
     n = count_rollouts(cfg) if n_rollouts is None else n_rollouts
     frames = cfg.duration * cfg.record_hz + 1
     per_slot = MJX_STATE_BYTES * DEVICE_STATE_FACTOR + frames * FRAME_FLOATS * 4
-    return n * HOST_BYTES_PER_ROLLOUT, int(cfg.chunk_size * per_slot)
+    # chunk_size 'auto' narrows the batch to the device's free memory itself (sweep._Group.choose_batch)
+    slots = cfg.chunk_size if isinstance(cfg.chunk_size, int) else 0
+    return n * HOST_BYTES_PER_ROLLOUT, int(slots * per_slot)
 
 
 def check_size(cfg, where: str = "config", host_bytes: int | None = None, device_bytes: int | None = None) -> int:
