@@ -334,9 +334,37 @@ def test_run_tune_command_prints_a_json_summary(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ config errors
-def test_example_config_loads():
-    cfg = load_config(ROOT / "configs" / "tune_robust_cpu.yaml")
-    assert cfg.perturbations.sweep and "controller.kp_scale" in cfg.params
+@pytest.mark.parametrize("name", ["tune_robust_cpu.yaml", "tune_robust.yaml"])
+def test_example_configs_load_and_name_lab_parameters(name):
+    """The shipped tune configs load, and the lab's evaluator accepts their parameters and perturbations
+    (names checked against the walking controller's axes; draws made as sweep samples)."""
+    from hzd_jax.tune.lab_eval import LabEvaluator
+
+    cfg = load_config(ROOT / "configs" / name)
+    assert "controller.kp_scale" in cfg.params and "controller.kd_scale" in cfg.params
+    ev = LabEvaluator(cfg, name)
+    start = {k: 1.0 if k.endswith("_scale") else 0.1 for k in cfg.params}
+    sweep_cfg, draws = ev.draws(cfg.optimizer.seed, 6, cfg.optimizer.horizon, start)
+    assert len(draws) == 6 and len({d["plant.mass_scale"] for d in draws}) == 6  # fresh random draws
+    assert sweep_cfg.duration == cfg.optimizer.horizon
+    again = ev.draws(cfg.optimizer.seed, 6, cfg.optimizer.horizon, start)[1]
+    assert again == draws  # the draws depend on the seed alone
+
+
+def test_lab_evaluator_refuses_a_perturbed_tuned_parameter(tmp_path):
+    from hzd_jax.tune.lab_eval import LabEvaluator
+
+    cfg = yaml.safe_load((ROOT / "configs" / "tune_robust_cpu.yaml").read_text())
+    cfg["params"]["plant.mass_scale"] = {"low": 0.5, "high": 1.5, "scale": "linear", "start": 1.0}
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match=r"params.plant.mass_scale.*also drawn by the perturbations"):
+        LabEvaluator(load_config(p), str(p))
+    cfg["params"].pop("plant.mass_scale")
+    cfg["params"]["controller.kp[nose]"] = {"low": 1, "high": 2, "scale": "linear", "start": 1.5}
+    p.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match=r"unknown element 'nose'"):
+        LabEvaluator(load_config(p), str(p))
 
 
 def _bad(tmp_path, cfg: dict, name="tune_x.yaml") -> str:
