@@ -110,7 +110,7 @@ def perturbed_start(q0, qd0, k: int, seed: int = 0):
 def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = None, engine: str = "mjx",
               start: str = "gait", terrain: str = "flat", kp=None, kd=None, pd_coupling: float | None = None,
               params_file: str | None = None, seed: int = 0, record_extra: bool = True,
-              where: str = "--vx/--vy"):
+              where: str = "--vx/--vy", preset: str = "paper"):
     """`robots` robots per schedule on the rollout engine, MJX in one batched call (or MuJoCo C one by one).
 
     schedules: list of (times (K,) [s], commands (K, 2) [m/s]). Robot 0 of a schedule starts from the
@@ -155,6 +155,11 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
     spec_ = make_walking_spec(assets.load_model("flat"), path, model_hash=assets.file_hash())
     schema = controller_schema("walking")
     params = spec_.params
+    from ..control.controller import PRESETS
+
+    if preset not in PRESETS:
+        raise ValueError(f"--preset: unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
+    params = apply_overrides(params, schema, PRESETS[preset], f"preset {preset!r}")
     if params_file:
         params = apply_overrides(params, schema, read_params_file(params_file), str(params_file))
     gains = {"kp": None if kp is None else check_gains(kp, "kp").tolist(),
@@ -226,12 +231,12 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
 
 def walk(vx: float, vy: float, seconds: float, library: str | None = None, schedule: str | None = None,
          engine: str = "mjx", start: str = "gait", terrain: str = "flat", kp=None, kd=None,
-         pd_coupling: float | None = None, params_file: str | None = None):
+         pd_coupling: float | None = None, params_file: str | None = None, preset: str = "paper"):
     """One robot (walk_many with one schedule: --schedule's, or the constant (vx, vy)); returns
     (summary dict, WalkRecord, WalkingController)."""
     sched = load_schedule(schedule) if schedule else (np.zeros(1), np.array([[vx, vy]], float))
     per, ctl = walk_many([sched], seconds, 1, library, engine, start, terrain, kp, kd, pd_coupling, params_file,
-                         where=f"{schedule}: segments" if schedule else "--vx/--vy")
+                         where=f"{schedule}: segments" if schedule else "--vx/--vy", preset=preset)
     s, rec = per[0][0]
     s["schedule"] = str(schedule) if schedule else None
     return s, rec, ctl
@@ -284,7 +289,7 @@ def _cmd_walk(args) -> int:
     if args.scenario:
         r = walk_scenarios(args.scenario, args.seconds, args.robots, library=args.library, engine=args.engine,
                            kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"),
-                           pd_coupling=args.pd_coupling, params_file=args.params)
+                           pd_coupling=args.pd_coupling, params_file=args.params, preset=args.preset)
         lines = [f"{n}: walked {v['walked']}/{v['robots']}, within {SCENARIO_TOLERANCE} m/s {v['within']}/{v['robots']}, "
                  f"worst {v['worst_error'] if v['worst_error'] is None else round(v['worst_error'], 3)} m/s"
                  for n, v in r.items() if isinstance(v, dict) and n != "all"]
@@ -295,7 +300,7 @@ def _cmd_walk(args) -> int:
 
     s, rec, ctl = walk(args.vx, args.vy, args.seconds, args.library, args.schedule, args.engine, args.start,
                        kp=parse_gains(args.kp, "--kp"), kd=parse_gains(args.kd, "--kd"), pd_coupling=args.pd_coupling,
-                       params_file=args.params)
+                       params_file=args.params, preset=args.preset)
     if args.plots:
         from ..control.plots import walk_plots
 
@@ -335,6 +340,8 @@ def register(sub) -> None:
                    "(repeatable; 'all' for every one): its robots walk it batched, judged within 0.1 m/s")
     a.add_argument("--robots", type=int, default=1, help="with --scenario: robots per scenario (robot 0 from "
                    "the gait's state, the others from perturbed starts)")
+    a.add_argument("--preset", default="paper", help="named parameter set (hzd_jax.control.controller.PRESETS: "
+                   "paper, robust_cpu); --params, --kp, --kd, --pd-coupling apply on top")
     a.add_argument("--params", help="parameter file (JSON {\"params\": {name: value}}, e.g. hzd tune's best_params.json)")
     a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
     a.add_argument("--out", help="write the recorded rollout (.npz)")

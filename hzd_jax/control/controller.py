@@ -204,7 +204,18 @@ class Params:
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
 #: paper's printed gains with this controller's own choices where the paper gives none (the default).
-PRESETS: dict[str, dict[str, object]] = {"paper": {}}
+PRESETS: dict[str, dict[str, object]] = {
+    "paper": {},
+    # tuned for robustness (`hzd tune`); provenance in PRESET_SOURCES, measurements in docs/results.md
+    "robust_cpu": {"controller.kp_scale": 1.3080, "controller.kd_scale": 2.0632,
+                   "controller.fp_kp[y]": 0.0603, "controller.fp_kd[y]": 0.1967},
+}
+#: Where each tuned preset comes from: the command, config and code version that produced it.
+PRESET_SOURCES: dict[str, dict[str, str]] = {
+    "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu",
+                   "config": "configs/tune_robust_cpu.yaml", "code_version": "4d90442", "iteration": "8 of 8",
+                   "results": "docs/results.md#gain-tuning-hzd-tune"},
+}
 
 
 @_pytree
@@ -455,5 +466,5 @@ def foot_placement(yd, delta):
     return yd.at[4].set(L2).at[5].set(lp2).at[6].set(lr2)
 
 
-__all__ = ["WalkingController", "Params", "PRESETS", "ELEMENT_NAMES", "Obs", "CtrlState", "Info", "foot_placement",
+__all__ = ["WalkingController", "Params", "PRESETS", "PRESET_SOURCES", "ELEMENT_NAMES", "Obs", "CtrlState", "Info", "foot_placement",
            "PAPER_KP", "PAPER_KD", "CONTROL_DT"]
