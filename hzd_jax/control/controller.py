@@ -207,13 +207,15 @@ class Params:
 PRESETS: dict[str, dict[str, object]] = {
     "paper": {},
     # tuned for robustness (`hzd tune`); provenance in PRESET_SOURCES, measurements in docs/results.md
-    "robust_cpu": {"controller.kp_scale": 1.3080, "controller.kd_scale": 2.0632,
-                   "controller.fp_kp[y]": 0.0603, "controller.fp_kd[y]": 0.1967},
+    "robust_cpu": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
+                   "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053},
 }
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
-    "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu",
-                   "config": "configs/tune_robust_cpu.yaml", "code_version": "4d90442", "iteration": "8 of 8",
+    "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
+                              "hzd tune configs/tune_robust_cpu_stage2.yaml --out runs/tune_robust_cpu2",
+                   "config": "configs/tune_robust_cpu_stage2.yaml", "code_version": "4d90442 (stage 1), a2ff396 (stage 2)",
+                   "iteration": "stage 2, iteration 4 of 8 (best validation)",
                    "results": "docs/results.md#gain-tuning-hzd-tune"},
 }
 

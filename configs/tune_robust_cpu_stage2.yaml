@@ -1,0 +1,55 @@
+# The second stage of configs/tune_robust_cpu.yaml: the same distribution and settings, started from the first
+# stage's best parameters, with fresh training draws (seed 29) and the same validation draws:
+#   hzd tune configs/tune_robust_cpu_stage2.yaml --out runs/tune_robust_cpu2   (after the first stage)
+# Its best parameters are the preset robust_cpu (hzd_jax.control.controller.PRESETS).
+name: tune_robust_cpu_stage2
+start: runs/tune_robust_cpu/best_params.json
+params:
+  controller.kp_scale: {low: 0.5, high: 3.0, scale: log}
+  controller.kd_scale: {low: 0.5, high: 4.0, scale: log}
+  controller.fp_kp[y]: {low: 0.02, high: 0.4, scale: linear}     # s; default 0.10
+  controller.fp_kd[y]: {low: 0.02, high: 0.5, scale: linear}     # s; default 0.20
+perturbations:
+  fixed:
+    terrain.kind: flat
+    push.time: 1.5            # s
+    push.duration: 0.1        # s
+  grid:
+    command.vx: [-0.3, 0.0, 0.3, 0.6, 0.9]
+    command.vy: [-0.2, 0.0, 0.2]
+  random:
+    n: 1
+    axes:
+      push.force: {dist: uniform, low: 0, high: 200}                 # N for 0.1 s (0 .. 20 N s)
+      push.direction: {dist: uniform, low: 0, high: 360}
+      push.phase: {dist: uniform, low: 0.0, high: 0.9}
+      plant.mass_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.motor_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.inertia_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.spring_scale: {dist: uniform, low: 0.8, high: 1.2}
+      plant.friction: {dist: uniform, low: 0.4, high: 1.2}
+      sensing.qpos_noise: {dist: uniform, low: 0.0, high: 0.002}
+      sensing.qvel_noise: {dist: uniform, low: 0.0, high: 0.05}
+      sensing.delay: {dist: randint, low: 0, high: 4}
+objective:
+  time_frac: 1.0      # smooth survival: time survived / horizon
+  survived: 0.5
+  vel_rmse: 0.2       # per m/s of tracking error
+  torque_rms: 0.0
+  cot: 0.0
+optimizer:
+  name: adam
+  learning_rate: 0.3                  # in the scaled space z (logit of the position in [low, high])
+  options: {b1: 0.5}
+  schedule: {kind: cosine, alpha: 0.2}
+  pairs: 4
+  perturbations: 8
+  iterations: 8
+  horizon: 3.0                        # s
+  sigma: 0.3
+  seed: 29
+validation:
+  n: 32
+  seed: 1019
+  every: 4
+  horizon: 6.0
