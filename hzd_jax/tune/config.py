@@ -29,7 +29,7 @@ from typing import Annotated, Any, Literal, Union
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..lab.config import REPO_ROOT, ConfigError, _loc, _read
+from ..lab.config import REPO_ROOT, ConfigError, _loc, _read, _untagged
 
 _Finite = Annotated[float, Field(allow_inf_nan=False)]
 
@@ -271,23 +271,6 @@ def _model_at(root: type[BaseModel], loc: tuple, data: Any):
             return None
         node = node.get(p) if isinstance(node, dict) else None
     return _as_model(ann, node)
-
-
-def _untagged(loc: tuple, data: Any) -> tuple:
-    """loc without the tags pydantic inserts for discriminated unions ('optimizer.schedule.cosine.alpha'
-    -> 'optimizer.schedule.alpha')."""
-    out, node = [], data
-    for p in loc:
-        if isinstance(node, dict) and isinstance(p, str) and p not in node and p == node.get("kind"):
-            continue
-        out.append(p)
-        if isinstance(node, dict):
-            node = node.get(p)
-        elif isinstance(node, (list, tuple)) and isinstance(p, int) and 0 <= p < len(node):
-            node = node[p]
-        else:
-            node = None
-    return tuple(out)
 
 
 def _validate(model: type[BaseModel], data: dict, where: str):
