@@ -58,3 +58,5 @@ validation:
   seed: 1019
   every: 4
   horizon: 10.0
+envelope:
+  sweep: configs/walk_envelope.yaml       # start vs best, one factor at a time (3078 rollouts x 10 s)

@@ -53,3 +53,5 @@ validation:
   seed: 1019
   every: 4
   horizon: 6.0
+envelope:
+  sweep: configs/walk_envelope_cpu.yaml   # start vs best, one factor at a time (56 rollouts x 10 s)

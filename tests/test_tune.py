@@ -434,3 +434,97 @@ def test_bad_start_files_and_presets(tmp_path):
     assert start_values(from_dict(cfg), presets=lambda name: {"controller.fp_kd[y]": 0.2})[0]["controller.fp_kd[y]"] == 0.2
     with pytest.raises(ConfigError, match="start value of 'controller.fp_kd.y.' must lie strictly inside"):
         start_values(from_dict(cfg), presets=lambda name: {"controller.fp_kd[y]": 0.6})
+
+
+# ------------------------------------------------------------------ start preset, start file, envelope
+def test_a_parameter_file_applies_its_preset_first(tmp_path):
+    """best_params.json's preset_of holds for the values it does not list (hzd sweep/walk --params)."""
+    from hzd_jax.control.controller import PRESETS
+    from hzd_jax.lab.controller import read_params_file
+
+    p = tmp_path / "best.json"
+    p.write_text(json.dumps({"preset_of": "robust_cpu", "params": {"controller.fp_kp[y]": 0.2}}))
+    assert read_params_file(p) == {**PRESETS["robust_cpu"], "controller.fp_kp[y]": 0.2}
+    p.write_text(json.dumps({"params": {"controller.kd_scale": 2.0}}))
+    assert read_params_file(p) == {"controller.kd_scale": 2.0}  # no preset_of: the paper's
+    p.write_text(json.dumps({"preset_of": "stiff", "params": {}}))
+    with pytest.raises(ConfigError, match=r"best.json: key 'preset_of': unknown preset 'stiff'"):
+        read_params_file(p)
+
+
+def test_lab_evaluator_applies_the_start_preset_and_start_file(tmp_path):
+    """Every candidate is evaluated on the start's preset and the start file's untuned values."""
+    from hzd_jax.tune.lab_eval import LabEvaluator
+
+    cfg = yaml.safe_load((ROOT / "configs" / "tune_robust_cpu.yaml").read_text())
+    tuned = {k: 1.0 if k.endswith("_scale") else 0.1 for k in cfg["params"]}
+    cfg["start"] = "robust_cpu"
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    sweep_cfg = LabEvaluator(load_config(p), str(p))._cfg(1, 4, 2.0, tuned)
+    assert sweep_cfg.controller.preset == "robust_cpu"
+    start = tmp_path / "start.json"
+    start.write_text(json.dumps({"preset_of": "paper", "params": {"controller.fp_limit[y]": 0.2}}))
+    cfg["start"] = str(start)
+    for k in cfg["params"]:
+        cfg["params"][k]["start"] = (cfg["params"][k]["low"] + cfg["params"][k]["high"]) / 2
+    p.write_text(yaml.safe_dump(cfg))
+    sweep_cfg = LabEvaluator(load_config(p), str(p))._cfg(1, 4, 2.0, tuned)
+    assert sweep_cfg.controller.preset == "paper"
+    assert sweep_cfg.fixed["controller.fp_limit[y]"] == 0.2 and sweep_cfg.fixed["controller.kp_scale"] == 1.0
+
+
+def _fake_run(d: Path, survived_at: dict) -> Path:
+    """A one-factor-at-a-time run directory (mass 0.8 .. 1.2, 4 rollouts per value) whose survival per value is
+    survived_at[value] (share)."""
+    from hzd_jax.lab.sweep import table_path, write_table
+
+    vals = [1.0, 0.8, 0.9, 1.1, 1.2]
+    rows = [(v, i < round(4 * survived_at[v])) for v in vals for i in range(4)]
+    n = len(rows)
+    t = {"rollout": np.arange(n), "factor": np.array(["nominal" if v == 1.0 else "plant.mass_scale" for v, _ in rows]),
+         "plant.mass_scale": np.array([v for v, _ in rows]), "command.vx": np.zeros(n),
+         "survived": np.array([s for _, s in rows]), "cause": np.array(["" if s else "pelvis_low" for _, s in rows]),
+         "vel_rmse": np.full(n, 0.05), "tau_peak": np.full(n, 50.0), "t_survived": np.full(n, 10.0)}
+    d.mkdir(parents=True)
+    write_table(table_path(d / "results"), t)
+    return d
+
+
+def test_run_tune_command_adds_the_start_vs_best_envelope(tmp_path, capsys):
+    """With `envelope`, the summary and the report hold the start against the best per factor."""
+    from hzd_jax.commands.tune import run_tune_command
+    from hzd_jax.lab.compare import compare_runs
+
+    cfg = fake_config(optimizer__iterations=2)
+    cfg["envelope"] = {"sweep": "configs/walk_envelope_cpu.yaml"}
+    cfg_file = tmp_path / "tune.yaml"
+    cfg_file.write_text(yaml.safe_dump(cfg))
+    calls = []
+
+    def envelope(c, out_dir, start_params):  # the lab's run_envelope, with made-up sweep results
+        calls.append(dict(start_params))
+        env = Path(out_dir) / "envelope"
+        a = _fake_run(env / "start", {1.0: 1.0, 0.8: 0.25, 0.9: 0.5, 1.1: 1.0, 1.2: 0.5})
+        b = _fake_run(env / "best", {1.0: 1.0, 0.8: 0.75, 0.9: 1.0, 1.1: 1.0, 1.2: 1.0})
+        return compare_runs([a, b], names=["start", "best"], out=env)
+
+    assert run_tune_command(cfg_file, tmp_path / "t", resume=False, json_out=True, evaluate=fake_evaluate,
+                            progress=False, envelope=envelope) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert calls and set(calls[0]) == set(PARAMS)
+    assert s["envelope"]["survival"] == {"start": 0.65, "best": 0.95}
+    assert s["envelope"]["tolerated"]["plant.mass_scale"] == {"start": [1.0, 1.1], "best": [0.9, 1.2]}
+    page = (tmp_path / "t" / "report.html").read_text()
+    assert "Start vs best on the envelope" in page and "1 .. 1.1" in page and "0.9 .. 1.2" in page
+    assert "0.8: 25% / 75%" in page
+
+
+@pytest.mark.parametrize("sweep, text", [
+    ("no/such.yaml", "file not found"),
+    ("configs/walk_robustness_cpu.yaml", "expected a sweep config with a 'factors' section"),
+    ("configs/stand_robustness.yaml", "expected a sweep config with a 'factors' section|expected controller.kind 'walking'"),
+])
+def test_bad_envelope_sweeps(tmp_path, sweep, text):
+    msg = _bad(tmp_path, {**fake_config(), "envelope": {"sweep": sweep}})
+    assert "key 'envelope.sweep'" in msg and __import__("re").search(text, msg), msg

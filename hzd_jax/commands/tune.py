@@ -8,11 +8,13 @@ from __future__ import annotations
 
 
 def run_tune_command(config_path, out_dir, resume: bool, json_out: bool, evaluate, presets=None,
-                     progress: bool = True) -> int:
+                     progress: bool = True, envelope=None) -> int:
     """Load the config, tune, print a human summary and (json_out) the JSON summary as the last line.
-    Raises ConfigError / TuneError (one-line messages) for the CLI to print."""
+    envelope(cfg, out_dir, start_params) -> comparison or None: the start-vs-best envelope run after tuning
+    (the lab's run_envelope). Raises ConfigError / TuneError (one-line messages) for the CLI to print."""
     from ._output import emit
     from ..tune import load_config, tune
+    from ..tune.report import make_report
 
     cfg = load_config(config_path)
     r = tune(cfg, evaluate, out_dir, resume=resume, progress=progress, presets=presets, config_path=str(config_path))
@@ -22,6 +24,13 @@ def run_tune_command(config_path, out_dir, resume: bool, json_out: bool, evaluat
              f"{sv['survival']:.1%} at the start, {bv['survival']:.1%} at the best (iteration {r.best_iteration}; "
              f"objective {sv['objective']:.4f} -> {bv['objective']:.4f}); best parameters in {r.files['best_params']}, "
              f"report {r.files['report']}")
+    cmp = envelope(cfg, out_dir, r.start_params) if envelope is not None and cfg.envelope is not None else None
+    if cmp is not None:
+        make_report(out_dir)  # now with the envelope section
+        p = cmp["paired"]["best"]
+        s["envelope"] = {"survival": {"start": p["survival"][0], "best": p["survival"][1]}, "tolerated": cmp["tolerated"]}
+        human += (f"\nenvelope ({cfg.envelope.sweep}, {p['rollouts']} rollouts): survival {p['survival'][0]:.1%} "
+                  f"at the start, {p['survival'][1]:.1%} at the best")
     emit(s, json_out, human)
     return 0
 
@@ -29,13 +38,18 @@ def run_tune_command(config_path, out_dir, resume: bool, json_out: bool, evaluat
 def _cmd_tune(args) -> int:
     from ..lab.sweep import setup_jax
     from ..tune import load_config
-    from ..tune.lab_eval import LabEvaluator, lab_presets
+    from ..tune.lab_eval import LabEvaluator, lab_presets, run_envelope
 
     setup_jax()
     cfg = load_config(args.config)
     evaluate = LabEvaluator(cfg, str(args.config))
+    progress = not args.no_progress
+
+    def envelope(c, out_dir, start_params):
+        return run_envelope(c, out_dir, start_params, str(args.config), progress=progress)
+
     return run_tune_command(args.config, args.out, args.resume, args.json, evaluate, presets=lab_presets(),
-                            progress=not args.no_progress)
+                            progress=progress, envelope=envelope)
 
 
 def register(sub) -> None:

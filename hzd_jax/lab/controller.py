@@ -32,8 +32,9 @@ def make_stand(cfg, m) -> ControllerSpec:
 
 
 def read_params_file(path: str | Path) -> dict[str, Any]:
-    """The {name: value} overrides of a parameter file (JSON {"params": {name: value}, ...}); names are
-    Params fields (whole values) or controller axes `controller.<field>[<element>]`."""
+    """The {name: value} overrides of a parameter file (JSON {"preset_of": PRESET, "params": {name: value}, ...}):
+    the preset's values (`preset_of`, default 'paper': none), then the file's; names are Params fields
+    (whole values) or controller axes `controller.<field>[<element>]`."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"parameter file not found: {path}")
@@ -43,7 +44,12 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not a JSON parameter file: {e}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("params"), dict):
         raise ConfigError(f"{path}: key 'params': expected a mapping of parameter name -> value")
-    return doc["params"]
+    base = doc.get("preset_of", "paper")
+    from ..control.controller import PRESETS
+
+    if not isinstance(base, str) or base not in PRESETS:
+        raise ConfigError(f"{path}: key 'preset_of': unknown preset {base!r}; expected one of {sorted(PRESETS)}")
+    return {**PRESETS[base], **doc["params"]}
 
 
 def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where: str):

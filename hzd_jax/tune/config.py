@@ -8,6 +8,7 @@
                    cot penalized)
     optimizer:     optax optimizer, learning-rate schedule, ES population, horizon, sigma, seed
     validation:    held-out draws (their own seed), evaluated every N iterations
+    envelope:      (optional) a one-factor-at-a-time sweep config run with the start and the best parameters
 
 Bad input raises hzd_jax.lab.config.ConfigError with one line naming the file and the key, e.g.
 
@@ -158,6 +159,16 @@ class ValidationConfig(_Strict):
     horizon: float | None = Field(None, gt=0, le=3600)
 
 
+class EnvelopeConfig(_Strict):
+    """The start against the best on a one-factor-at-a-time envelope, swept after the last iteration.
+
+    sweep: path of a sweep config with `factors` (e.g. configs/walk_envelope_cpu.yaml); relative: to the
+        working directory, else to the repository root.
+    """
+
+    sweep: str = Field(min_length=1)
+
+
 class TuneConfig(_Strict):
     """A tuning run (see the module docstring)."""
 
@@ -168,6 +179,7 @@ class TuneConfig(_Strict):
     objective: ObjectiveConfig = Field(default_factory=ObjectiveConfig)
     optimizer: OptimizerConfig = Field(default_factory=OptimizerConfig)
     validation: ValidationConfig = Field(default_factory=ValidationConfig)
+    envelope: EnvelopeConfig | None = None
 
     @property
     def start_is_file(self) -> bool:
@@ -353,7 +365,31 @@ def from_dict(data: dict, where: str = "<config>") -> TuneConfig:
     if sweep is not None and cfg.perturbations.commands is None and not sweep:
         raise ConfigError(f"{where}: key 'perturbations.sweep': the sweep config {cfg.perturbations.sweep} is empty")
     start_file(cfg, where)
+    envelope_sweep(cfg, where)
     return cfg
+
+
+def envelope_sweep(cfg: TuneConfig, where: str = "<config>"):
+    """The envelope's sweep config (a lab SweepConfig with `factors`), None without `envelope`."""
+    if cfg.envelope is None:
+        return None
+    from ..lab.config import load_config as load_sweep
+
+    p = resolve_path(cfg.envelope.sweep)
+    if p is None:
+        raise ConfigError(f"{where}: key 'envelope.sweep': file not found: {cfg.envelope.sweep} "
+                          f"(relative to the working directory or {REPO_ROOT})")
+    try:
+        sweep = load_sweep(p)
+    except ConfigError as e:
+        raise ConfigError(f"{where}: key 'envelope.sweep': {e}") from None
+    if not sweep.factors:
+        raise ConfigError(f"{where}: key 'envelope.sweep': expected a sweep config with a 'factors' section "
+                          f"(one factor at a time), got {p} without one")
+    if sweep.controller.kind != "walking":
+        raise ConfigError(f"{where}: key 'envelope.sweep': expected controller.kind 'walking' (the tuned "
+                          f"parameters are the walking controller's), got {sweep.controller.kind!r} in {p}")
+    return sweep
 
 
 def load_config(path: str | Path) -> TuneConfig:

@@ -51,9 +51,17 @@ class LabEvaluator:
         self.tune_cfg, self.where, self.controller = tune_cfg, where, controller
         base = base_sweep(tune_cfg, where)
         base.pop("name", None)
-        self.base = base
         kind = (base.get("controller") or {}).get("kind", "stand")
         self.names = list(tune_cfg.params)
+        # the start's preset and the start file's other values hold for every candidate
+        from .config import start_file
+
+        pf = start_file(tune_cfg, where)
+        preset = pf.preset_of if pf is not None else tune_cfg.start
+        if preset != "paper":
+            base["controller"] = {**(base.get("controller") or {}), "preset": preset}
+        self.start_fixed = {k: v for k, v in (pf.params if pf is not None else {}).items() if k not in self.names}
+        self.base = base
         for name in self.names:
             try:
                 param_spec(name, kind)
@@ -84,7 +92,7 @@ class LabEvaluator:
             d["random"] = rnd
         else:
             d.pop("random", None)
-        d["fixed"] = {**(d.get("fixed") or {}), **fixed_tuned}
+        d["fixed"] = {**(d.get("fixed") or {}), **self.start_fixed, **fixed_tuned}
         if self.commands is not None:
             d.pop("joystick", None)
         return lab_config.from_dict(d, f"{self.where} (perturbations)")
@@ -155,6 +163,38 @@ class LabEvaluator:
         return res
 
 
+def run_envelope(tune_cfg, out_dir, start_params: dict, where: str = "<config>", progress: bool = True) -> dict | None:
+    """The start against the best on the config's envelope sweep (`envelope.sweep`), after tuning:
+    TUNE_DIR/envelope/{start,best} are resumable sweep runs (start_params.json is the start in
+    best_params.json's format) and TUNE_DIR/envelope/compare.json their paired comparison
+    (hzd_jax.lab.compare). Returns the comparison (None without `envelope`)."""
+    import json
+    from pathlib import Path
+
+    from ..lab.compare import compare_runs
+    from ..lab.config import with_params_file
+    from .config import envelope_sweep
+
+    sweep = envelope_sweep(tune_cfg, where)
+    if sweep is None:
+        return None
+    out = Path(out_dir)
+    env = out / "envelope"
+    env.mkdir(exist_ok=True)
+    best_file = out / "best_params.json"
+    best = json.loads(best_file.read_text())
+    start_file = env / "start_params.json"
+    start = {"preset_of": best["preset_of"], "params": {**best["params"], **{k: float(v) for k, v in start_params.items()}},
+             "meta": {"what": "the tuning run's start values"}}
+    lab_sweep.atomic_write_json(start_file, start)
+    runs = []
+    for name, pfile in (("start", start_file), ("best", best_file)):
+        cfg = with_params_file(sweep, pfile, f"{where}: key 'envelope.sweep'")
+        lab_sweep.run_sweep(cfg, env / name, resume=True, progress=progress)
+        runs.append(env / name)
+    return compare_runs(runs, names=["start", "best"], out=env)
+
+
 def lab_presets(kind: str = "walking"):
     """The tuner's preset resolver: preset name -> {sweep parameter: start value} for every walking
     controller axis (element values of the preset, 1 for whole-field scales) and every PARAMS default."""
@@ -185,4 +225,4 @@ def lab_presets(kind: str = "walking"):
     return resolve
 
 
-__all__ = ["LabEvaluator", "lab_presets", "base_sweep"]
+__all__ = ["LabEvaluator", "lab_presets", "base_sweep", "run_envelope"]

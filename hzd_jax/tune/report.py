@@ -21,6 +21,33 @@ def _save_png(fig, path: Path) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
+def _envelope_section(env_dir: Path) -> str:
+    """The start-vs-best envelope section (from envelope/compare.json, hzd_jax.tune.lab_eval.run_envelope);
+    '' before the envelope has been swept."""
+    from ..lab.report import ENVELOPE_SURVIVAL, tolerated_text
+
+    path = env_dir / "compare.json"
+    if not path.exists():
+        return ""
+    cmp = json.loads(path.read_text())
+    p = cmp["paired"]["best"]
+    start, best = cmp["envelopes"]["start"], cmp["envelopes"]["best"]
+    rows = []
+    for es, eb in zip(start, best):
+        cells = ", ".join(f"{a['value']}: {a['survival']:.0%} / {b['survival']:.0%}" for a, b in zip(es["values"], eb["values"]))
+        rows.append(f"<tr><td>{html.escape(es['factor'])} [{html.escape(es['unit'])}]</td>"
+                    f"<td>{html.escape(tolerated_text(es))}</td><td>{html.escape(tolerated_text(eb))}</td>"
+                    f"<td style='text-align:left'>{html.escape(cells)}</td></tr>")
+    fig = Path(cmp["figure"]).name if cmp.get("figure") else None
+    img = f'<p><img src="envelope/{fig}" width="100%"></p>' if fig else ""
+    return (f"<h2>Start vs best on the envelope (one factor at a time)</h2>"
+            f"<p>{p['rollouts']} paired rollouts: survival {p['survival'][0]:.1%} (start) / {p['survival'][1]:.1%} (best); "
+            f"only the start survives {p['only_a']}, only the best {p['only_b']}. Tolerated: survival &gt;= "
+            f"{ENVELOPE_SURVIVAL:.0%} at every value from nominal out.</p>"
+            "<table><tr><th>factor</th><th>tolerated, start</th><th>tolerated, best</th><th>survival per value (start / best)</th></tr>"
+            + "".join(rows) + f"</table>{img}")
+
+
 def make_report(out_dir: str | Path) -> dict[str, Path]:
     """Write report.html, learning_curves.png and params.png of a tune directory; returns their paths."""
     import matplotlib
@@ -85,6 +112,7 @@ def make_report(out_dir: str | Path) -> dict[str, Path]:
     trs = "".join(f"<tr><td>{html.escape(nm)}</td><td>{log[f'param.{nm}'][0]:.4g}</td>"
                   f"<td>{best['params'][nm]:.4g}</td><td>[{cfg['params'][nm]['low']:g}, {cfg['params'][nm]['high']:g}] "
                   f"{cfg['params'][nm]['scale']}</td></tr>" for nm in names)
+    env_html = _envelope_section(out_dir / "envelope")
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(cfg['name'])}: tune report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} td,th{{padding:2px 10px;text-align:right}}
 td:first-child,th:first-child{{text-align:left}}</style></head><body>
@@ -100,6 +128,7 @@ training draws ({cfg['optimizer']['horizon']:g} s); validation: {cfg['validation
 <h2>Parameters</h2>
 <table><tr><th>parameter</th><th>start</th><th>best</th><th>bounds</th></tr>{trs}</table>
 <p><img src="{curves.name}" width="100%"></p><p><img src="{traj.name}" width="100%"></p>
+{env_html}
 <h2>Resolved config</h2><pre>{html.escape(yaml.safe_dump(cfg, sort_keys=False))}</pre>
 </body></html>
 """
