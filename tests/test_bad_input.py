@@ -309,6 +309,10 @@ SWEEP_CASES = [
     ("grid:\n  no.such: [1]\n", ["no.such", "unknown parameter"]),
     ("controller: {kind: walking, library: /nonexistent/lib.npz}\n", ["controller.library", "/nonexistent/lib.npz"]),
     ("controller: {kind: flying}\n", ["controller"]),
+    ("controller: {kind: walking}\ngrid:\n  command.vx: [0.0, 3.0]\n",
+     ["key 'grid.command.vx'", "vx = 3 m/s is outside the gait library's box vx in [-0.6, 1.2]"]),
+    ("controller: {kind: walking}\njoystick: {vx: [0.0, 0.5], vy: [-0.6, 0.0]}\n",
+     ["key 'joystick.vy'", "vy = -0.6 m/s is outside the gait library's box vy in [-0.4, 0.4]"]),
 ]
 
 

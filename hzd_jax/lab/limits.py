@@ -1,5 +1,6 @@
-"""Guards a sweep passes before it runs: its size against a memory estimate, and the run directory's
-provenance (the gait library's sha256 in run.json from the first chunk on, so that a resume after a
+"""Guards a sweep passes before it runs: its size against a memory estimate, its commanded speeds against
+the gait library's box (the controller clamps its gait selection to the box: a command outside it would
+be walked on the edge's gait without a word), and the run directory's provenance (the gait library's sha256 in run.json from the first chunk on, so that a resume after a
 kill with another library is refused before it runs anything).
 
 The memory estimate (per rollout, documented constants; deliberately rough, it only has to catch
@@ -92,3 +93,47 @@ def record_library(run_dir: Path, lib_path, lib_hash) -> None:
     if prev.get("library_hash") == lib_hash and "library_hash" in prev:
         return
     atomic_write_json(f, {**prev, "library_hash": lib_hash, "library_file": str(lib_path) if lib_path else None})
+
+
+def _command_key(cfg, axis: str) -> str:
+    """The config key that sets command.<axis> (for the error message)."""
+    name = f"command.{axis}"
+    if cfg.joystick is not None:
+        return f"joystick.{axis}"
+    for section in ("grid", "factors", "fixed"):
+        if name in (getattr(cfg, section) or {}):
+            return f"{section}.{name}"
+    if cfg.random is not None and name in cfg.random.axes:
+        return f"random.axes.{name}"
+    return name
+
+
+def check_commands(cfg, sample_list: list[dict], lib_path, where: str = "config", tol: float = 1e-6) -> None:
+    """ConfigError unless every commanded speed (the samples' command.vx/vy, or the joystick's ranges) lies in
+    the gait library's box [vx_axis] x [vy_axis]; an axis with a single gait (a single-gait file) is not
+    checked (that gait is walked at whatever command)."""
+    if lib_path is None:
+        return
+    import numpy as np
+
+    from ..gaitlib.record import open_npz
+    from .config import ConfigError
+
+    with open_npz(Path(lib_path)) as z:
+        if "vx_axis" not in z.files:
+            return
+        box = {"vx": np.asarray(z["vx_axis"], float), "vy": np.asarray(z["vy_axis"], float)}
+    for axis, values in box.items():
+        lo, hi = float(values.min()), float(values.max())
+        if len(values) < 2:
+            continue
+        if cfg.joystick is not None:
+            got = [float(v) for v in getattr(cfg.joystick, axis)]
+        else:
+            got = [float(p[f"command.{axis}"]) for p in sample_list]
+        bad = [v for v in got if not lo - tol <= v <= hi + tol]
+        if bad:
+            far = max(bad, key=lambda v: max(lo - v, v - hi))
+            raise ConfigError(f"{where}: key '{_command_key(cfg, axis)}': commanded speed {axis} = {far:g} m/s is "
+                              f"outside the gait library's box {axis} in [{lo:g}, {hi:g}] m/s ({lib_path}); "
+                              "expected speeds inside it")

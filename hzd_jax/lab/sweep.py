@@ -913,9 +913,11 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
             lib_path, lib_hash = library_of(cfg, check_model=True)  # before anything is written
         except ValueError as e:
             raise type(e)(f"{config_path}: {e}" if config_path else str(e)) from None
-    from .limits import check_size, record_library
+    from .limits import check_commands, check_size, record_library
 
     check_size(cfg, config_path or "config")  # before samples() allocates a dict per rollout
+    sample_list = samples(cfg)
+    check_commands(cfg, sample_list, lib_path, config_path or "config")
     if run_dir.exists() and any(run_dir.iterdir()):
         if not resume:
             raise ValueError(f"run directory {run_dir} is not empty; pass --resume to continue it or choose another --out")
@@ -934,7 +936,6 @@ def run_sweep(cfg: SweepConfig, run_dir: str | Path, resume: bool = False, progr
     (run_dir / "chunks").mkdir(parents=True, exist_ok=True)
     from ..model import assets
 
-    sample_list = samples(cfg)
     pool = RayPool(ray_address) if ray_address else None
     bar = None
     try:
