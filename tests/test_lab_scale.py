@@ -1,5 +1,5 @@
-"""Scaling a sweep: the batch split over several devices, chunks run on Ray workers, and other chunk
-sizes give the same rollouts (a tiny standing sweep: 8 robots x 0.2 s, random plant, noise and push).
+"""Scaling a sweep: the batch split over several devices, chunks run on Ray workers (also the tuner's
+evaluation), and other chunk sizes give the same rollouts (a tiny standing sweep: 8 robots x 0.2 s, random plant, noise and push).
 
 The reference runs on one device in chunks of 2 (batched calls 2 wide). Float rounding on a CPU
 depends on a call's width, so the exact comparisons keep 2 robots per device: 4 forced host devices
@@ -132,3 +132,35 @@ def test_other_chunk_sizes_draw_the_same_rollouts(ref, tmp_path):
             np.testing.assert_allclose(t8[k], t[k], rtol=1e-3, atol=1e-4, err_msg=k)  # rounding, grown over 0.2 s
         else:  # survived, cause, steps
             np.testing.assert_array_equal(t8[k], t[k], err_msg=k)
+
+
+@pytest.mark.slow
+def test_tuner_evaluation_on_ray_equals_this_process():
+    """The tuner's evaluation (LabEvaluator, batches of optimizer.chunk_size) on two local Ray workers gives
+    the same per-rollout metrics as in this process; a second call reuses the workers' compiled rollouts."""
+    ray = pytest.importorskip("ray")
+    from hzd_jax.tune.config import from_dict
+    from hzd_jax.tune.lab_eval import LabEvaluator
+
+    tune_cfg = from_dict({
+        "name": "ray_eval", "params": {"controller.kp_scale": {"low": 0.5, "high": 2, "scale": "log", "start": 1.0}},
+        "perturbations": {"fixed": {"terrain.kind": "flat", "push.time": 0.05, "push.duration": 0.1},
+                          "random": {"n": 1, "axes": {"push.force": {"dist": "uniform", "low": 0, "high": 300},
+                                                      "plant.mass_scale": {"dist": "uniform", "low": 0.8, "high": 1.2}}}},
+        "objective": {"time_frac": 1.0},
+        "optimizer": {"pairs": 1, "perturbations": 2, "iterations": 1, "horizon": 0.2, "seed": 3, "chunk_size": 2},
+        "validation": {"n": 2, "seed": 9}})
+    cands = {"controller.kp_scale": np.array([1.0, 0.6])}
+    local = LabEvaluator(tune_cfg, "ray_eval")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, runtime_env=sweep.ray_runtime_env(local=True))
+    try:
+        remote = LabEvaluator(tune_cfg, "ray_eval", ray="local")
+        for seed in (5, 6):  # fresh draws, the same workers
+            a = local(cands, seed=seed, n_perturbations=2, horizon=0.2)
+            b = remote(cands, seed=seed, n_perturbations=2, horizon=0.2)
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        assert len(remote.pool.eval_actors) == 2
+        remote.pool.close()
+    finally:
+        ray.shutdown()

@@ -42,14 +42,18 @@ def _cmd_tune(args) -> int:
 
     setup_jax()
     cfg = load_config(args.config)
-    evaluate = LabEvaluator(cfg, str(args.config))
+    evaluate = LabEvaluator(cfg, str(args.config), ray=args.ray_address)
     progress = not args.no_progress
 
     def envelope(c, out_dir, start_params):
-        return run_envelope(c, out_dir, start_params, str(args.config), progress=progress)
+        return run_envelope(c, out_dir, start_params, str(args.config), progress=progress, ray_address=args.ray_address)
 
-    return run_tune_command(args.config, args.out, args.resume, args.json, evaluate, presets=lab_presets(),
-                            progress=progress, envelope=envelope)
+    try:
+        return run_tune_command(args.config, args.out, args.resume, args.json, evaluate, presets=lab_presets(),
+                                progress=progress, envelope=envelope)
+    finally:
+        if evaluate.pool is not None:
+            evaluate.pool.close()
 
 
 def register(sub) -> None:
@@ -57,6 +61,9 @@ def register(sub) -> None:
     a.add_argument("config", help="tune config (.yaml), e.g. configs/tune_robust_cpu.yaml")
     a.add_argument("--out", required=True, help="tune directory (config, log, checkpoints, best_params.json, report)")
     a.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    a.add_argument("--ray-address", metavar="ADDR", help="run each iteration's batches (optimizer.chunk_size rollouts "
+                   "each) and the envelope sweeps on the workers of a Ray cluster (auto, HOST:6379; 'local': a Ray "
+                   "runtime on this machine); results equal a run in this process")
     a.add_argument("--no-progress", action="store_true", help="no progress bar")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_tune)

@@ -725,6 +725,37 @@ def run_samples(cfg: SweepConfig, sample_list: list[dict], controller=None, rand
     return {k: v[order] for k, v in table.items()}
 
 
+def eval_batch(g: "_Group", rids: list[int], sample_list: list[dict], noise_seed: int, width: int) -> dict:
+    """The finalized per-rollout columns (hzd_jax.sim.metrics.finalize) of rollouts `rids` of one scene
+    group, run as one batch padded to `width` lanes on g's compiled rollout (the tuner's evaluation).
+    They depend on the rollouts and the width only, not on the process that runs them."""
+    from ..sim.metrics import finalize
+
+    mx, in_axes, dxb, robot, mass = g.inputs(rids, sample_list, noise_seed, width)
+    met, _ = g(mx, in_axes, dxb, robot)
+    n = len(rids)
+    met = {f.name: np.asarray(getattr(met, f.name))[:n] for f in dataclasses.fields(met)}
+    return finalize(met, float(g.cfg.duration), mass[:n])
+
+
+class _EvalWorker:
+    """A Ray actor for the tuner: eval_batch on its own devices, one compiled rollout per (scene group,
+    width, horizon) kept between calls (an iteration's draws change, the program does not)."""
+
+    def __init__(self, controller):
+        setup_jax()
+        self.controller, self.groups = controller, {}
+
+    def run(self, cfg, group, rids, sample_list, noise_seed, width):
+        key = (group, int(width), float(cfg.duration))
+        if key not in self.groups:
+            self.groups[key] = _Group(cfg.model_copy(update={"chunk_size": int(width)}), group, record=False,
+                                      spec=self.controller)
+        g = self.groups[key]
+        g.cfg = cfg  # this call's draws (seed, joystick) with the compiled program of its shape
+        return eval_batch(g, rids, sample_list, noise_seed, width)
+
+
 # ------------------------------------------------------------------ Ray
 def ray_runtime_env(local: bool) -> dict:
     """Ray runtime_env of the sweep workers: this process's XLA / JAX settings; on a local runtime also
@@ -837,10 +868,23 @@ class RayPool:
         out["run_seconds"] = time.perf_counter() - t0 - max(out["compile_seconds"].values(), default=0.0)
         return out
 
+    def evaluate(self, cfg, jobs: list[tuple[str, list[int]]], sample_list, noise_seed, width, controller=None) -> list[dict]:
+        """eval_batch of every (scene group, rollout ids) job on the tuner's workers (created on the first
+        call, kept: their compiled rollouts serve every later call); results in the jobs' order."""
+        ray = self.ray
+        if not getattr(self, "eval_actors", None) or self._eval_key != id(controller):
+            cls = ray.remote(**self.opts)(_EvalWorker)
+            self.eval_actors, self._eval_key = [cls.remote(controller) for _ in range(self.size)], id(controller)
+        ref = ray.put(sample_list)
+        # the same group on the same actor each call (its compiled program), groups' batches spread round-robin
+        hs = [self.eval_actors[i % len(self.eval_actors)].run.remote(cfg, g, rids, ref, noise_seed, width)
+              for i, (g, rids) in enumerate(jobs)]
+        return ray.get(hs)
+
     def close_actors(self) -> None:
-        for a in self.actors:
+        for a in self.actors + list(getattr(self, "eval_actors", None) or []):
             self.ray.kill(a)
-        self.actors, self._key = [], None
+        self.actors, self._key, self.eval_actors = [], None, []
 
     def close(self) -> None:
         self.close_actors()

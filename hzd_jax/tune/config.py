@@ -131,6 +131,8 @@ class OptimizerConfig(_Strict):
     perturbations: perturbation draws per candidate per iteration (shared by all candidates).
     iterations: ES iterations. horizon: simulated time per rollout [s].
     sigma: std of the ES perturbations in z. seed: seed of the ES noise and the training draws.
+    chunk_size: rollouts per batched engine call (None: an iteration's candidates x draws in one call per
+        scene group); a device-memory knob, and the unit of work of `hzd tune --ray-address`.
     """
 
     name: str = "adam"
@@ -143,6 +145,7 @@ class OptimizerConfig(_Strict):
     horizon: float = Field(5.0, gt=0, le=3600)
     sigma: float = Field(0.3, gt=0, le=10)
     seed: int = Field(0, ge=0, lt=2**32)
+    chunk_size: int | None = Field(None, ge=1, le=10_000_000)
 
 
 class ValidationConfig(_Strict):

@@ -17,7 +17,6 @@ C x P robots, so a run compiles once per scene group.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 
 import numpy as np
@@ -26,7 +25,6 @@ from ..lab import config as lab_config
 from ..lab import sweep as lab_sweep
 from ..lab.config import ConfigError, param_spec
 from ..lab.plant import GROUPS
-from ..sim.metrics import finalize
 
 
 def base_sweep(tune_cfg, where: str = "<config>") -> dict:
@@ -45,10 +43,15 @@ def base_sweep(tune_cfg, where: str = "<config>") -> dict:
 class LabEvaluator:
     """evaluate(candidates, *, seed, n_perturbations, horizon) -> (C, P) metrics, on the rollout engine.
 
-    controller: a ControllerSpec to tune instead of the config's (see hzd_jax.lab.sweep.run_sweep)."""
+    controller: a ControllerSpec to tune instead of the config's (see hzd_jax.lab.sweep.run_sweep).
+    chunk: rollouts per batched call (default optimizer.chunk_size, else all C x P in one call per scene group).
+    ray: a Ray address ('local', 'auto', HOST:PORT) or a lab.sweep.RayPool: the batches run on its workers,
+    with the same results as in this process (the same batches of the same width)."""
 
-    def __init__(self, tune_cfg, where: str = "<config>", controller=None):
+    def __init__(self, tune_cfg, where: str = "<config>", controller=None, chunk: int | None = None, ray=None):
         self.tune_cfg, self.where, self.controller = tune_cfg, where, controller
+        self.chunk = chunk if chunk is not None else tune_cfg.optimizer.chunk_size
+        self.pool = lab_sweep.RayPool(ray) if isinstance(ray, str) else ray
         base = base_sweep(tune_cfg, where)
         base.pop("name", None)
         kind = (base.get("controller") or {}).get("kind", "stand")
@@ -134,36 +137,39 @@ class LabEvaluator:
                 samples.append(q)
         noise = lab_sweep.seeds(cfg)["noise"]
         size = C * P
-        cfg_run = cfg.model_copy(update={"chunk_size": size})
+        width = min(int(self.chunk), size) if self.chunk else size
+        cfg_run = cfg.model_copy(update={"chunk_size": width})
         by_group: dict[str, list[int]] = {}
         for i, s in enumerate(samples):
             by_group.setdefault(GROUPS[s["terrain.kind"]], []).append(i)
-        out = {k: np.zeros(size) for k in ("survived", "time_frac", "vel_rmse", "torque_rms", "cot")}
-        for group, rids in by_group.items():
-            key = (group, size, float(horizon))
-            if key not in self._groups:
-                self._groups[key] = lab_sweep._Group(cfg_run, group, record=False, spec=self.controller)
-            g = self._groups[key]
-            g.cfg = cfg_run  # this call's draws (seed, joystick) with the compiled program of its shape
-            padded = rids + [rids[-1]] * (size - len(rids))
-            mx, in_axes, dxb, robot, mass = g.inputs(padded, samples, noise)
-            met, _ = g(mx, in_axes, dxb, robot)
+        jobs = [(group, rids[k:k + width]) for group, rids in by_group.items() for k in range(0, len(rids), width)]
+        if self.pool is not None:
+            cols = self.pool.evaluate(cfg_run, jobs, samples, noise, width, controller=self.controller)
+        else:
+            cols = []
+            for group, rids in jobs:
+                key = (group, width, float(horizon))
+                if key not in self._groups:
+                    self._groups[key] = lab_sweep._Group(cfg_run, group, record=False, spec=self.controller)
+                g = self._groups[key]
+                g.cfg = cfg_run  # this call's draws (seed, joystick) with the compiled program of its shape
+                cols.append(lab_sweep.eval_batch(g, rids, samples, noise, width))
             self.compile_seconds = sum(x.compile_seconds for x in self._groups.values())
-            n = len(rids)
-            met = {f.name: np.asarray(getattr(met, f.name))[:n] for f in dataclasses.fields(met)}
-            cols = finalize(met, float(horizon), mass[:n])
+        out = {k: np.zeros(size) for k in ("survived", "time_frac", "vel_rmse", "torque_rms", "cot")}
+        for (_, rids), c in zip(jobs, cols):
             idx = np.asarray(rids)
-            out["survived"][idx] = cols["survived"]
-            out["time_frac"][idx] = cols["t_survived"] / float(horizon)
-            out["vel_rmse"][idx] = cols["vel_rmse"]
-            out["torque_rms"][idx] = cols["tau_rms"]
-            out["cot"][idx] = cols["cot"]
+            out["survived"][idx] = c["survived"]
+            out["time_frac"][idx] = c["t_survived"] / float(horizon)
+            out["vel_rmse"][idx] = c["vel_rmse"]
+            out["torque_rms"][idx] = c["tau_rms"]
+            out["cot"][idx] = c["cot"]
         res = {k: v.reshape(C, P) for k, v in out.items()}
         res["survived"] = res["survived"].astype(bool)
         return res
 
 
-def run_envelope(tune_cfg, out_dir, start_params: dict, where: str = "<config>", progress: bool = True) -> dict | None:
+def run_envelope(tune_cfg, out_dir, start_params: dict, where: str = "<config>", progress: bool = True,
+                 ray_address: str | None = None) -> dict | None:
     """The start against the best on the config's envelope sweep (`envelope.sweep`), after tuning:
     TUNE_DIR/envelope/{start,best} are resumable sweep runs (start_params.json is the start in
     best_params.json's format) and TUNE_DIR/envelope/compare.json their paired comparison
@@ -190,7 +196,7 @@ def run_envelope(tune_cfg, out_dir, start_params: dict, where: str = "<config>",
     runs = []
     for name, pfile in (("start", start_file), ("best", best_file)):
         cfg = with_params_file(sweep, pfile, f"{where}: key 'envelope.sweep'")
-        lab_sweep.run_sweep(cfg, env / name, resume=True, progress=progress)
+        lab_sweep.run_sweep(cfg, env / name, resume=True, progress=progress, ray_address=ray_address)
         runs.append(env / name)
     return compare_runs(runs, names=["start", "best"], out=env)
 
