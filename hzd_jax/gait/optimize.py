@@ -136,21 +136,39 @@ def _parts_from_record(rec: GaitRecord, domains, N: int, wm) -> dict:
     return out
 
 
+def problem_options(options: dict) -> ProblemOptions:
+    """The ProblemOptions named in a solve's `options` (lists become tuples: YAML and JSON have no tuples).
+
+    Every key must be an IPOPT option ("ipopt.*"), one of SOLVER_OPTIONS or a ProblemOptions field;
+    anything else raises ValueError (a misspelt bound would otherwise build a default library).
+    """
+    fields = ProblemOptions.__dataclass_fields__
+    unknown = sorted(k for k in options if k not in fields and not k.startswith("ipopt.") and k not in SOLVER_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown solver option(s) {unknown}; allowed: 'ipopt.*', {list(SOLVER_OPTIONS)} "
+                         f"and the ProblemOptions fields {list(fields)}")
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in options.items() if k in fields}
+    return ProblemOptions(**kw)
+
+
 def solve_gait(vx: float, vy: float, warm_start: GaitRecord | None = None, options: dict | None = None) -> GaitRecord:
     """Optimize one periodic compliant walking gait at average step velocity (vx, vy) [m/s]."""
     for name, v in (("vx", vx), ("vy", vy)):
         if not np.isfinite(v) or abs(v) > SPEED_LIMIT:
             raise ValueError(f"{name} = {v} m/s is outside [-{SPEED_LIMIT}, {SPEED_LIMIT}] m/s")
     options = dict(options or {})
-    popts = ProblemOptions(**{k: v for k, v in options.items() if k in ProblemOptions.__dataclass_fields__})
+    popts = problem_options(options)
     ipopt = dict(IPOPT_DEFAULTS)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     symmetric = float(vy) == 0.0
     duals = None
     if warm_start is not None:
         ex = warm_start.meta.get("solver_extra", {})
+        # same structure (the optional posture constraints change the constraint count, not the version)
+        p0 = _problem(symmetric, popts, bool(options.get("expand", True)))[0]
         if (ex.get("symmetric") == symmetric and "lam_x" in ex and ex.get("nodes") == popts.nodes
-                and ex.get("nlp_version") == NLP_VERSION):
+                and ex.get("nlp_version") == NLP_VERSION and len(ex["x"]) == p0.vars.n
+                and len(ex["lam_g"]) == p0.cons.n):
             duals = (np.asarray(ex["x"]), np.asarray(ex["lam_x"]), np.asarray(ex["lam_g"]))
             ipopt.update(WARM_IPOPT)
     # the caller's options last: they may also change the warm-start settings

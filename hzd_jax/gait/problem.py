@@ -29,6 +29,8 @@ Constraints (per domain with stance s, swing w):
                    swing toe and heel above ground (in the first quarter of the step down to
                    -liftoff_allowance: the undeflected swing foot starts below the real one by the
                    old stance springs' deflection, ~2.4 cm; the real foot lifts as they extend).
+  posture          optional (ProblemOptions, off by default): pelvis height <= pelvis_height_max,
+                   |pelvis pitch| <= pelvis_pitch_max, stance leg length in stance_leg_length
 Cost: integral of c_u |u_joint|^2 + c_phi . phi_b^2 (eq. 15), c_u = 1e-4, c_phi = (20, 1, 30),
 plus a small smoothness regulariser on the node accelerations (ProblemOptions.c_da).
 
@@ -67,6 +69,13 @@ class ProblemOptions:
     nodes: int = 17
     step_time: float = STEP_TIME
     pelvis_height_min: float = 0.80
+    #: upper bound of the pelvis height [m] (1.2: the joint-space box of the default problem)
+    pelvis_height_max: float = 1.2
+    #: |pelvis pitch| bound [rad] (0.5: the default box on all three Euler angles)
+    pelvis_pitch_max: float = 0.5
+    #: (min, max) of the stance leg length output [m] at every node, or None (no constraint): a
+    #: crouched posture (the default optimum walks nearly straight-legged, 0.90-0.92 m)
+    stance_leg_length: tuple | None = None
     clearance_min: float = 0.14
     impact_velocity: tuple = (-0.40, -0.10)
     step_width: tuple = (0.14, 0.35)
@@ -183,8 +192,9 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
     P = ca.MX.sym("p", 2)  # (vx, vy) [m/s]
     domains = ("left",) if symmetric else ("left", "right")
     V, C = VarSet(), ConSet()
-    qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -0.5, -0.5, joint_range[:, 0]]
-    qhi = np.r_[np.inf, np.inf, 1.2, 0.5, 0.5, 0.5, joint_range[:, 1]]
+    pmax = opts.pelvis_pitch_max
+    qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -pmax, -0.5, joint_range[:, 0]]
+    qhi = np.r_[np.inf, np.inf, opts.pelvis_height_max, 0.5, pmax, 0.5, joint_range[:, 1]]
     qdot = wm.qdot.map(N)
     cost = 0
     D = {}
@@ -239,6 +249,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         Yd = alpha @ ca.DM(Bz.T)  # (9, N)
         C.add("virtual", y.map(N)(Q) - Yd)
         C.add("virtual_velocity_start", dy(Q[:, 0], Vv[:, 0]) - alpha @ ca.DM(dB[0]) / T)
+        if opts.stance_leg_length is not None:  # on y^d, equal to y^a at the nodes (linear in alpha)
+            C.add("stance_leg_length", Yd[spec.OUTPUT_NAMES.index("stance_leg_length"), :], *opts.stance_leg_length)
         # --- Table I
         C.add("average_velocity", (Q[0:2, N - 1] - Q[0:2, 0]) / T - P)
         sole, solev = wm.sole(sw)
