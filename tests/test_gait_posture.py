@@ -70,3 +70,11 @@ def test_default_problem_is_the_one_the_shipped_gaits_solved():
     yd = (bezier.basis(np.linspace(0, 1, crouch.nodes)) @ rec.alpha[0].T)[:, il]
     assert yd.max() > crouch.stance_leg_length[1]
     assert pc.cons.violations(g)["stance_leg_length"] == pytest.approx(yd.max() - crouch.stance_leg_length[1], abs=1e-6)
+
+
+def test_torque_margin_scales_the_motor_bounds(mj_model):
+    prob, _ = optimize._problem(True, optimize.problem_options({"torque_margin": 0.8}), True)
+    lim = mj_model.actuator_ctrlrange[:, 1]
+    i, shape = prob.vars.blocks["u0"]
+    ub = np.concatenate(prob.vars.ub)[i:i + int(np.prod(shape))].reshape(shape, order="F")
+    np.testing.assert_allclose(ub, 0.8 * lim[:, None] * np.ones(shape))

@@ -30,7 +30,8 @@ Constraints (per domain with stance s, swing w):
                    -liftoff_allowance: the undeflected swing foot starts below the real one by the
                    old stance springs' deflection, ~2.4 cm; the real foot lifts as they extend).
   posture          optional (ProblemOptions, off by default): pelvis height <= pelvis_height_max,
-                   |pelvis pitch| <= pelvis_pitch_max, stance leg length in stance_leg_length
+                   |pelvis pitch| <= pelvis_pitch_max, stance leg length in stance_leg_length,
+                   |u| <= torque_margin x the motor limits
 Cost: integral of c_u |u_joint|^2 + c_phi . phi_b^2 (eq. 15), c_u = 1e-4, c_phi = (20, 1, 30),
 plus a small smoothness regulariser on the node accelerations (ProblemOptions.c_da).
 
@@ -76,6 +77,9 @@ class ProblemOptions:
     #: (min, max) of the stance leg length output [m] at every node, or None (no constraint): a
     #: crouched posture (the default optimum walks nearly straight-legged, 0.90-0.92 m)
     stance_leg_length: tuple | None = None
+    #: fraction of the motor torque limits the plan may use (1.0: the limits): headroom for feedback.
+    #: A crouched gait at (0.5, 0) planned the knee at its 12.2 N m limit mid-stance (measured).
+    torque_margin: float = 1.0
     clearance_min: float = 0.14
     impact_velocity: tuple = (-0.40, -0.10)
     step_width: tuple = (0.14, 0.35)
@@ -204,7 +208,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         Q = V.add(f"q{d}", (22, N), np.tile(qlo[:, None], N), np.tile(qhi[:, None], N))
         Vv = V.add(f"v{d}", (22, N), -20, 20)
         A = V.add(f"a{d}", (22, N), -400, 400)
-        U = V.add(f"u{d}", (10, N), np.tile(-torque_limit[:, None], N), np.tile(torque_limit[:, None], N))
+        ulim = opts.torque_margin * torque_limit
+        U = V.add(f"u{d}", (10, N), np.tile(-ulim[:, None], N), np.tile(ulim[:, None], N))
         Lm = V.add(f"lam{d}", (9, N))
         al_lb = np.full((9, 7), -np.inf)
         al_ub = np.full((9, 7), np.inf)
