@@ -29,6 +29,9 @@ Constraints (per domain with stance s, swing w):
                    swing toe and heel above ground (in the first quarter of the step down to
                    -liftoff_allowance: the undeflected swing foot starts below the real one by the
                    old stance springs' deflection, ~2.4 cm; the real foot lifts as they extend).
+  posture          optional (ProblemOptions, off by default): pelvis height <= pelvis_height_max,
+                   |pelvis pitch| <= pelvis_pitch_max, stance leg length in stance_leg_length,
+                   |u| <= torque_margin x the motor limits
 Cost: integral of c_u |u_joint|^2 + c_phi . phi_b^2 (eq. 15), c_u = 1e-4, c_phi = (20, 1, 30),
 plus a small smoothness regulariser on the node accelerations (ProblemOptions.c_da).
 
@@ -67,6 +70,16 @@ class ProblemOptions:
     nodes: int = 17
     step_time: float = STEP_TIME
     pelvis_height_min: float = 0.80
+    #: upper bound of the pelvis height [m] (1.2: the joint-space box of the default problem)
+    pelvis_height_max: float = 1.2
+    #: |pelvis pitch| bound [rad] (0.5: the default box on all three Euler angles)
+    pelvis_pitch_max: float = 0.5
+    #: (min, max) of the stance leg length output [m] at every node, or None (no constraint): a
+    #: crouched posture (the default optimum walks nearly straight-legged, 0.90-0.92 m)
+    stance_leg_length: tuple | None = None
+    #: fraction of the motor torque limits the plan may use (1.0: the limits): headroom for feedback.
+    #: A crouched gait at (0.5, 0) planned the knee at its 12.2 N m limit mid-stance (measured).
+    torque_margin: float = 1.0
     clearance_min: float = 0.14
     impact_velocity: tuple = (-0.40, -0.10)
     step_width: tuple = (0.14, 0.35)
@@ -183,8 +196,9 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
     P = ca.MX.sym("p", 2)  # (vx, vy) [m/s]
     domains = ("left",) if symmetric else ("left", "right")
     V, C = VarSet(), ConSet()
-    qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -0.5, -0.5, joint_range[:, 0]]
-    qhi = np.r_[np.inf, np.inf, 1.2, 0.5, 0.5, 0.5, joint_range[:, 1]]
+    pmax = opts.pelvis_pitch_max
+    qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -pmax, -0.5, joint_range[:, 0]]
+    qhi = np.r_[np.inf, np.inf, opts.pelvis_height_max, 0.5, pmax, 0.5, joint_range[:, 1]]
     qdot = wm.qdot.map(N)
     cost = 0
     D = {}
@@ -194,7 +208,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         Q = V.add(f"q{d}", (22, N), np.tile(qlo[:, None], N), np.tile(qhi[:, None], N))
         Vv = V.add(f"v{d}", (22, N), -20, 20)
         A = V.add(f"a{d}", (22, N), -400, 400)
-        U = V.add(f"u{d}", (10, N), np.tile(-torque_limit[:, None], N), np.tile(torque_limit[:, None], N))
+        ulim = opts.torque_margin * torque_limit
+        U = V.add(f"u{d}", (10, N), np.tile(-ulim[:, None], N), np.tile(ulim[:, None], N))
         Lm = V.add(f"lam{d}", (9, N))
         al_lb = np.full((9, 7), -np.inf)
         al_ub = np.full((9, 7), np.inf)
@@ -239,6 +254,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
         Yd = alpha @ ca.DM(Bz.T)  # (9, N)
         C.add("virtual", y.map(N)(Q) - Yd)
         C.add("virtual_velocity_start", dy(Q[:, 0], Vv[:, 0]) - alpha @ ca.DM(dB[0]) / T)
+        if opts.stance_leg_length is not None:  # on y^d, equal to y^a at the nodes (linear in alpha)
+            C.add("stance_leg_length", Yd[spec.OUTPUT_NAMES.index("stance_leg_length"), :], *opts.stance_leg_length)
         # --- Table I
         C.add("average_velocity", (Q[0:2, N - 1] - Q[0:2, 0]) / T - P)
         sole, solev = wm.sole(sw)
