@@ -75,7 +75,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..interface import CONTROL_DT, Obs
-from ..model import spec
+from ..model import mirror, spec
 from . import inverse_dynamics as idyn
 from .nominal import NominalModel, _cross, select
 
@@ -190,6 +190,13 @@ class Params:
     foot_moment_cap: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
     command_rate: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "m/s^2"})
     command_ff: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "-"})
+    ff_adapt_gain: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
+    ff_adapt_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
+    ff_adapt_min: jax.Array = dataclasses.field(metadata={"range": (0.1, 1), "unit": "-"})
+    ff_adapt_max: jax.Array = dataclasses.field(metadata={"range": (1, 10), "unit": "-"})
+    out_ki: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit s"})
+    out_int_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
+    out_int_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1000), "unit": "N m"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -199,7 +206,12 @@ class Params:
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
-                   command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF))
+                   command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF),
+                   ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
+                   out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0))
+
+
+ELEMENT_NAMES["out_ki"] = spec.OUTPUT_NAMES
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -232,6 +244,8 @@ class CtrlState:
     n_steps: () int32 impacts so far
     command: (2,) v^d in use: the command after the slew-rate limit (Params.command_rate) [m/s]; the
         filter starts from the command of the first step (n_samples = 0 marks a fresh state)
+    ff_scale: () theta, the online estimate of the feedforward's torque scale (1 = the nominal model's)
+    out_int: (9,) leaky integral of the output errors y for Params.out_ki [output unit s]
     """
 
     stance_right: jax.Array
@@ -242,6 +256,8 @@ class CtrlState:
     v_int: jax.Array
     n_steps: jax.Array
     command: jax.Array
+    ff_scale: jax.Array
+    out_int: jax.Array
 
 
 @_pytree
@@ -255,6 +271,7 @@ class Info:
     v_a: (2,) pelvis velocity in the stance-sole yaw frame [m/s]
     v_tilde, v_last, delta: (2,) current step velocity, previous step's average [m/s],
     foot-placement offset [m]; clamped: () bool, v_last outside the library grid
+    ff_scale: () theta used this step (CtrlState.ff_scale)
     """
 
     tau: jax.Array
@@ -272,6 +289,7 @@ class Info:
     v_last: jax.Array
     delta: jax.Array
     clamped: jax.Array
+    ff_scale: jax.Array
 
 
 def _rot2(yaw):
@@ -293,6 +311,9 @@ class WalkingController:
         self.foot_right = spec.ACTUATOR_NAMES.index("right_foot")
         self.keep_left = np.array([i for i in range(len(act)) if i != self.foot_left])
         self.keep_right = np.array([i for i in range(len(act)) if i != self.foot_right])
+        #: motor indices of the stance leg's hip pitch and knee (left, right stance): the torque-scale estimate's
+        self.sagittal_left = np.array([spec.ACTUATOR_NAMES.index(f"left_{j}") for j in ("hip_pitch", "knee")])
+        self.sagittal_right = np.array([spec.ACTUATOR_NAMES.index(f"right_{j}") for j in ("hip_pitch", "knee")])
         #: qvel indices of the tarsus joints (left, right), eliminated through the rods' constraints
         self.tarsus = tuple(spec.qvel_index(s, "tarsus") for s in spec.SIDES)
         #: (left stance, right stance) (9, 10) 1/0: the entries of dy/dq_m that pd_coupling = 0 keeps
@@ -316,7 +337,8 @@ class WalkingController:
         return CtrlState(stance_right=jnp.asarray(stance_right, bool), t_impact=jnp.asarray(obs.time, dt),
                          v_last=v0, v_sum=jnp.zeros(2, dt), n_samples=jnp.zeros((), dt),
                          v_int=jnp.zeros(2, dt), n_steps=jnp.zeros((), jnp.int32),
-                         command=jnp.asarray(params.command, dt))
+                         command=jnp.asarray(params.command, dt), ff_scale=jnp.ones((), dt),
+                         out_int=jnp.zeros(spec.N_OUTPUTS, dt))
 
     # ------------------------------------------------------------ pieces
     def desired_outputs(self, gait, stance_right, tau, delta):
@@ -394,24 +416,51 @@ class WalkingController:
         qdd = ddq.at[:2].set(Rz @ a_xy)
         B = nm.B(dtype)
         u_ff, lam = idyn.feedforward_rhs(nm.inverse_dynamics(qpos, qvel, qdd, frames), B, kin.Jc)
+        # torque-scale estimate theta (ff_adapt_gain 0: off, u_ff is the nominal model's, bit for bit)
+        adapt = params.ff_adapt_gain > 0.0
+        theta = jnp.where(adapt, state.ff_scale, jnp.ones_like(state.ff_scale))
+        u_ff = jnp.where(adapt, theta * u_ff, u_ff)
 
-        # ---- 6. PD on the stance manifold
+        # ---- 6. PD on the stance manifold (+ leaky, clamped output integral; out_ki 0: off)
         e = params.kp * y + params.kd * dy
-        u = u_ff + self.pd_torque(kin, stance_right, params.stance_foot_pd, e, params.pd_coupling) / jnp.asarray(nm.gear, dtype)
+        use_int = jnp.any(params.out_ki > 0.0)
+        out_int = jnp.where(impact, jnp.asarray(mirror.OUTPUT_SIGN, dtype) * state.out_int, state.out_int)
+        e_int = jnp.clip(params.out_ki * out_int, -params.out_int_limit, params.out_int_limit)
+        e = jnp.where(use_int, e + e_int, e)
+        gear = jnp.asarray(nm.gear, dtype)
+        tau_pd = self.pd_torque(kin, stance_right, params.stance_foot_pd, e, params.pd_coupling)
+        u = u_ff + tau_pd / gear
 
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
         foot = jnp.where(stance_right, self.foot_right, self.foot_left)
         lim = params.torque_limit
-        cap = params.foot_moment_cap * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / jnp.asarray(nm.gear, dtype)[foot]
+        cap = params.foot_moment_cap * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / gear[foot]
+        cap = jnp.where(adapt, theta * cap, cap)  # lam is the nominal model's: theta rescales it to the plant
         lim_foot = jnp.where(params.foot_moment_cap > 0.0, jnp.minimum(lim[foot], cap), lim[foot])
         lim = lim.at[foot].set(lim_foot)
         ctrl = jnp.clip(u, -lim, lim)
 
+        # ---- 8. updates of theta and the output integral, both frozen while their motors saturate
+        clipped = jnp.abs(u - ctrl) > 0.0
+        sag = jnp.where(stance_right, jnp.asarray(self.sagittal_right), jnp.asarray(self.sagittal_left))
+        ff_j, pd_j = u_ff[sag] * gear[sag], tau_pd[sag]
+        r = jnp.clip(jnp.sum(ff_j * pd_j) / (jnp.sum(ff_j * ff_j) + 1.0), -1.0, 1.0)
+        th_new = theta + self.control_dt * (params.ff_adapt_gain * r - params.ff_adapt_leak * (theta - 1.0))
+        th_new = jnp.clip(th_new, params.ff_adapt_min, params.ff_adapt_max)
+        ff_scale = jnp.where(adapt & ~jnp.any(clipped[sag]), th_new, theta)
+        int_new = out_int * (1.0 - self.control_dt * params.out_int_leak) + self.control_dt * y
+        bound = params.out_int_limit / jnp.maximum(params.out_ki, 1e-9)
+        int_new = jnp.clip(int_new, -bound, bound)
+        pd_sat = jnp.any(clipped & (jnp.arange(clipped.shape[0]) != foot))
+        out_int = jnp.where(use_int & ~pd_sat, int_new, out_int)
+
         new = CtrlState(stance_right=stance_right, t_impact=t_impact, v_last=v_last,
                         v_sum=v_sum + v_a, n_samples=n_samples + 1.0, v_int=v_int,
-                        n_steps=state.n_steps + impact.astype(jnp.int32), command=vd)
+                        n_steps=state.n_steps + impact.astype(jnp.int32), command=vd, ff_scale=ff_scale,
+                        out_int=out_int)
         info = Info(tau=tau, stance_right=stance_right, impact=impact, y=y, dy=dy, ya=kin.y, yd=yd,
-                    u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped)
+                    u_ff=u_ff, u=u, lam=lam, v_a=v_a, v_tilde=v_tilde, v_last=v_last, delta=delta, clamped=clamped,
+                    ff_scale=theta)
         return ctrl, new, info
 
     def pd_torque(self, kin, stance_right, stance_foot_pd, e, pd_coupling):
