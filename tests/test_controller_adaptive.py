@@ -1,0 +1,148 @@
+"""The walking controller's options against model mismatch (Params.ff_adapt_*, Params.out_ki).
+
+Oracles: with the options off the new controller state does not enter the step at all (bit-identical
+motor commands whatever it holds); theta scales the inverse-dynamics feedforward linearly; the leaky
+output integral of a constant error against its closed form, its clamp, its freeze under saturation and
+its mirror at an impact; and in MuJoCo C the torque-scale estimate converges to the motors' known
+strength error 1 / motor_scale.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hzd_jax.control.controller import Obs
+from hzd_jax.model import mirror
+
+
+@pytest.fixture(scope="module")
+def walking(mj_model):
+    from hzd_jax.control.lab_adapter import make_walking_spec
+    from hzd_jax.gaitlib.library import default_library_path
+    from hzd_jax.model import assets
+
+    return make_walking_spec(mj_model, default_library_path(), model_hash=assets.file_hash())
+
+
+@pytest.fixture(scope="module")
+def step_setup(walking):
+    ctl, lib = walking.controller.walking, walking.controller.library
+    q, v = walking.initial_state(np.array([0.3, 0.0]))
+    rng = np.random.default_rng(0)
+    v = v + rng.normal(0.0, 0.05, v.shape)  # off the gait: nonzero output errors
+    obs = Obs(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32), jnp.asarray(0.1, jnp.float32),
+              jnp.zeros(2, jnp.float32))
+    params = walking.params.replace(command=jnp.asarray([0.3, 0.0], jnp.float32))
+    state = ctl.init(params, obs.replace(time=jnp.zeros((), jnp.float32)), v_last=jnp.asarray([0.3, 0.0]))
+    return ctl, lib, jax.jit(lambda p, s, o: ctl.step(p, s, o, lib)), params, state, obs
+
+
+def test_options_off_ignore_their_state(step_setup):
+    """ff_adapt_gain 0 and out_ki 0 (the paper preset): whatever theta and the integral hold, the motor
+    command is the same, bit for bit; theta reads 1 and the integral holds."""
+    ctl, lib, step, params, state, obs = step_setup
+    ctrl0, new0, info0 = step(params, state, obs)
+    odd = state.replace(ff_scale=jnp.asarray(1.3, jnp.float32), out_int=jnp.arange(9, dtype=jnp.float32))
+    p_odd = params.replace(ff_adapt_leak=jnp.asarray(3.0), out_int_leak=jnp.asarray(2.0),
+                           out_int_limit=jnp.asarray(50.0))
+    ctrl1, new1, info1 = step(p_odd, odd, obs)
+    np.testing.assert_array_equal(np.asarray(ctrl1), np.asarray(ctrl0))
+    np.testing.assert_array_equal(np.asarray(info1.u_ff), np.asarray(info0.u_ff))
+    assert float(new1.ff_scale) == 1.0 and float(info1.ff_scale) == 1.0  # off: theta is 1
+    np.testing.assert_array_equal(np.asarray(new1.out_int), np.arange(9))
+    assert float(new0.ff_scale) == 1.0 and not np.any(np.asarray(new0.out_int))
+
+
+def test_theta_scales_the_feedforward(step_setup):
+    """With the estimate on, u_ff is theta times the nominal model's, and theta = 1 gives the paper's step."""
+    ctl, lib, step, params, state, obs = step_setup
+    _, _, info0 = step(params, state, obs)
+    on = params.replace(ff_adapt_gain=jnp.asarray(2.0, jnp.float32))
+    ctrl1, _, info1 = step(on, state, obs)
+    np.testing.assert_allclose(np.asarray(info1.u_ff), np.asarray(info0.u_ff), rtol=1e-6, atol=1e-6)
+    _, new2, info2 = step(on, state.replace(ff_scale=jnp.asarray(1.2, jnp.float32)), obs)
+    np.testing.assert_allclose(np.asarray(info2.u_ff), 1.2 * np.asarray(info0.u_ff), rtol=1e-5, atol=1e-5)
+    # one update: theta moves by dt (gain r - leak (theta - 1)) within its bounds
+    assert float(info2.ff_scale) == pytest.approx(1.2)
+    assert abs(float(new2.ff_scale) - 1.2) <= ctl.control_dt * 2.0 * 1.0 + 1e-6
+
+
+def test_theta_bounds_hold(step_setup):
+    """A huge gain pushes theta to a bound and never past it."""
+    ctl, lib, step, params, state, obs = step_setup
+    on = params.replace(ff_adapt_gain=jnp.asarray(1e4 - 1, jnp.float32), ff_adapt_min=jnp.asarray(0.8),
+                        ff_adapt_max=jnp.asarray(1.25))
+    s = state
+    for _ in range(5):
+        _, s, _ = step(on, s, obs)
+        assert 0.8 - 1e-6 <= float(s.ff_scale) <= 1.25 + 1e-6
+
+
+def test_output_integral_closed_form_clamp_and_freeze(step_setup):
+    """Constant y (the same observation repeated): I_n = dt y (1 - a^n) / (1 - a), a = 1 - dt leak; the clamp
+    |out_ki I| <= out_int_limit holds; with every motor saturated the integral does not move."""
+    ctl, lib, step, params, state, obs = step_setup
+    dt, leak, n = ctl.control_dt, 5.0, 40
+    ki = jnp.full(9, 1e-3, jnp.float32)  # small: the PD torque barely changes, no motor saturates
+    on = params.replace(out_ki=ki, out_int_leak=jnp.asarray(leak, jnp.float32), out_int_limit=jnp.asarray(1e3))
+    _, s, info = step(on, state, obs)
+    y = np.asarray(info.y, float)
+    for _ in range(n - 1):
+        _, s, info = step(on, s, obs)
+    assert not bool(info.impact)
+    a = 1.0 - dt * leak
+    np.testing.assert_allclose(np.asarray(s.out_int), dt * y * (1 - a ** n) / (1 - a), rtol=2e-4, atol=1e-9)
+    # clamp: a large gain and a small limit
+    big = on.replace(out_ki=jnp.full(9, 1e4, jnp.float32), out_int_limit=jnp.asarray(0.05, jnp.float32),
+                     out_int_leak=jnp.asarray(0.0, jnp.float32))
+    s = state
+    for _ in range(20):
+        _, s, _ = step(big, s, obs)
+        assert np.all(np.abs(1e4 * np.asarray(s.out_int)) <= 0.05 * (1 + 1e-5))
+    assert np.any(np.abs(1e4 * np.asarray(s.out_int)) > 0.049)  # it reached the bound
+    # freeze: every motor limited to 1e-4 N m saturates
+    sat = on.replace(torque_limit=jnp.full(10, 1e-4, jnp.float32))
+    _, s2, _ = step(sat, state.replace(out_int=jnp.full(9, 0.01, jnp.float32)), obs)
+    np.testing.assert_array_equal(np.asarray(s2.out_int), np.full(9, 0.01, np.float32))
+
+
+def test_output_integral_mirrors_at_impact(step_setup):
+    """At an impact the stance and swing legs swap roles: the integral takes the mirror's output signs."""
+    ctl, lib, step, params, state, obs = step_setup
+    on = params.replace(out_ki=jnp.full(9, 1e-3, jnp.float32), out_int_limit=jnp.asarray(1e3))
+    i0 = np.linspace(-0.02, 0.02, 9).astype(np.float32)
+    late = obs.replace(time=jnp.asarray(0.41, jnp.float32))  # past tau_max: the time fallback ends the step
+    _, s, info = step(on, state.replace(out_int=jnp.asarray(i0)), late)
+    assert bool(info.impact)
+    np.testing.assert_allclose(np.asarray(s.out_int), mirror.OUTPUT_SIGN * i0 + ctl.control_dt * np.asarray(info.y),
+                               rtol=1e-5, atol=1e-8)
+
+
+def test_estimate_converges_to_the_motor_scale_in_mujoco(walking, mj_model):
+    """MuJoCo C, motors 25 % stronger than the nominal model (plant gear x 1.25): theta -> 1 / 1.25 = 0.8,
+    the torque scale that makes the feedforward the plant's."""
+    import mujoco
+
+    from hzd_jax.interface import CONTROL_DT
+    from hzd_jax.sim import engine as eng
+
+    m = mj_model.__copy__()
+    m.actuator_gear[:, 0] *= 1.25
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    ids = eng.scene_ids(m)
+    setup = eng.make_setup(m, ids, 4.0, 1.0 / CONTROL_DT, record_extra=True)
+    params = dataclasses.replace(walking.params, ff_adapt_gain=jnp.asarray(4.0, jnp.float32))
+    q0, qd0 = walking.initial_state(np.zeros(2))
+    robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()))
+    met, traj = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+    assert bool(met.alive)
+    theta = np.asarray(traj.extra.ff_scale)
+    late = theta[len(theta) // 2:]  # the last 2 s (1 kHz frames)
+    assert abs(late.mean() - 0.8) < 0.025, late.mean()
+    assert abs(theta[-800:].mean() - 0.8) < 0.03  # the last two steps: it stays there
+    assert abs(theta[:100].mean() - 1.0) < 0.05  # it started from the model's scale
