@@ -64,6 +64,20 @@ One control step:
     (as in the authors' released code).
  7. Saturation at the motor limits; the stance foot motor also at the foot-moment
     limit of eq. 4, (l/2) lambda_z (foot_moment_cap; the authors' code does the same).
+ 8. Options against model mismatch (ours, not the paper's; off by default, so the paper preset is unchanged):
+    * Torque-scale estimate theta (ff_adapt_gain > 0): u_ff <- theta u_ff, and the stance foot cap of 7 also
+      scaled by theta (lambda_z is the nominal model's). Derivation: a plant whose rigid-body torques are s x the
+      model's (mass_scale s) and whose motors are k x stronger (motor_scale k) needs theta* = s / k; with the
+      motion tracked (qdd ~ qdd^d), k (theta u_ff + u_pd) = s u_ff, so the PD torque is u_pd = (theta* - theta) u_ff
+      and its projection r = <u_pd, u_ff> / (|u_ff|^2 + 1 N^2 m^2), clipped to [-1, 1], measures theta* - theta.
+      theta <- clip(theta + dt (ff_adapt_gain r - ff_adapt_leak (theta - 1)), ff_adapt_min, ff_adapt_max), held
+      while a motor of the projection saturates. The projection uses the stance leg's hip pitch and knee (joint
+      side), which carry the weight: the stance hip roll's feedforward also moves with the lateral state and
+      would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
+      the PD torque, averaged over 1 / ff_adapt_gain seconds.
+    * Output integral (out_ki > 0): e = K_p y + K_d dy + clip(out_ki I, +-out_int_limit), I <- (1 - dt
+      out_int_leak) I + dt y, |out_ki I| <= out_int_limit (clamp), held while a motor of the PD (all but the stance
+      foot) saturates, and mirrored at an impact (mirror.OUTPUT_SIGN), since the outputs' roles swap legs.
 """
 
 from __future__ import annotations
@@ -169,6 +183,10 @@ class Params:
     foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
         foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
         force (1.0: eq. 4 as printed); 0.0: off
+    ff_adapt_gain: () rate of the feedforward's torque-scale estimate theta (step 8) [1/s]; 0: off (theta = 1)
+    ff_adapt_leak: () pull of theta back to 1 [1/s]; ff_adapt_min, ff_adapt_max: () bounds of theta [-]
+    out_ki: (9,) integral gains on the outputs y [N m per output unit s] (joint side, like kp); all 0: off
+    out_int_leak: () leak of the output integral [1/s]; out_int_limit: () bound on |out_ki I| per output [N m]
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
