@@ -129,6 +129,9 @@ COMMAND_FF = (1.0, 0.0)
 # foot motor through the foot-pitch row and the foot lands tilted; with 0.0 all eight scenarios walk with the
 # paper's gains (docs/results.md, "Walking").
 PD_COUPLING = 0.0
+#: Phase window in which the torque-scale estimate (Params.ff_adapt_gain) learns: mid-stance only, away from the
+# impact's transient PD and the push-off.
+ADAPT_TAU = (0.25, 0.85)
 
 
 def _pytree(cls):
@@ -465,7 +468,8 @@ class WalkingController:
         r = jnp.clip(jnp.sum(ff_j * pd_j) / (jnp.sum(ff_j * ff_j) + 1.0), -1.0, 1.0)
         th_new = theta + self.control_dt * (params.ff_adapt_gain * r - params.ff_adapt_leak * (theta - 1.0))
         th_new = jnp.clip(th_new, params.ff_adapt_min, params.ff_adapt_max)
-        ff_scale = jnp.where(adapt & ~jnp.any(clipped[sag]), th_new, theta)
+        window = (tau >= ADAPT_TAU[0]) & (tau <= ADAPT_TAU[1])
+        ff_scale = jnp.where(adapt & window & ~jnp.any(clipped[sag]), th_new, theta)
         int_new = out_int * (1.0 - self.control_dt * params.out_int_leak) + self.control_dt * y
         bound = params.out_int_limit / jnp.maximum(params.out_ki, 1e-9)
         int_new = jnp.clip(int_new, -bound, bound)
