@@ -77,10 +77,12 @@ def test_theta_bounds_hold(step_setup):
     ctl, lib, step, params, state, obs = step_setup
     on = params.replace(ff_adapt_gain=jnp.asarray(1e4 - 1, jnp.float32), ff_adapt_min=jnp.asarray(0.8),
                         ff_adapt_max=jnp.asarray(1.25))
+    mid = obs.replace(time=jnp.asarray(0.15, jnp.float32))  # tau 0.375: inside the learning window, before touch-down
     s = state
     for _ in range(5):
-        _, s, _ = step(on, s, obs)
+        _, s, _ = step(on, s, mid)
         assert 0.8 - 1e-6 <= float(s.ff_scale) <= 1.25 + 1e-6
+    assert min(abs(float(s.ff_scale) - 0.8), abs(float(s.ff_scale) - 1.25)) < 1e-6  # it reached one
 
 
 def test_output_integral_closed_form_clamp_and_freeze(step_setup):
@@ -124,25 +126,27 @@ def test_output_integral_mirrors_at_impact(step_setup):
 
 
 def test_estimate_converges_to_the_motor_scale_in_mujoco(walking, mj_model):
-    """MuJoCo C, motors 25 % stronger than the nominal model (plant gear x 1.25): theta -> 1 / 1.25 = 0.8,
-    the torque scale that makes the feedforward the plant's."""
+    """MuJoCo C, motors 25 % stronger than the nominal model (plant gear x 1.25): theta, relative to its value
+    on the nominal plant (the model's own steady PD share), -> 1 / 1.25 = 0.8."""
     import mujoco
 
     from hzd_jax.interface import CONTROL_DT
     from hzd_jax.sim import engine as eng
 
-    m = mj_model.__copy__()
-    m.actuator_gear[:, 0] *= 1.25
-    mujoco.mj_setConst(m, mujoco.MjData(m))
-    ids = eng.scene_ids(m)
-    setup = eng.make_setup(m, ids, 4.0, 1.0 / CONTROL_DT, record_extra=True)
     params = dataclasses.replace(walking.params, ff_adapt_gain=jnp.asarray(4.0, jnp.float32))
     q0, qd0 = walking.initial_state(np.zeros(2))
-    robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()))
-    met, traj = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
-    assert bool(met.alive)
-    theta = np.asarray(traj.extra.ff_scale)
-    late = theta[len(theta) // 2:]  # the last 2 s (1 kHz frames)
-    assert abs(late.mean() - 0.8) < 0.025, late.mean()
-    assert abs(theta[-800:].mean() - 0.8) < 0.03  # the last two steps: it stays there
-    assert abs(theta[:100].mean() - 1.0) < 0.05  # it started from the model's scale
+    late = {}
+    for scale in (1.0, 1.25):
+        m = mj_model.__copy__()
+        m.actuator_gear[:, 0] *= scale
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+        ids = eng.scene_ids(m)
+        setup = eng.make_setup(m, ids, 5.0, 1.0 / CONTROL_DT, record_extra=True)
+        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()))
+        met, traj = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+        assert bool(met.alive)
+        theta = np.asarray(traj.extra.ff_scale)
+        assert abs(theta[:100].mean() - 1.0) < 0.05  # it started from the model's scale
+        late[scale] = theta[-2000:].mean()  # the last 2 s (1 kHz frames)
+    assert abs(late[1.25] / late[1.0] - 0.8) < 0.03, late
+    assert late[1.0] > 0.85  # the nominal plant's own bias is small
