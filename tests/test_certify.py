@@ -71,8 +71,8 @@ def charts():
 
     m = assets.load_model("flat")
     r = GaitRecord.load(SINGLE / "gait_vx+0.50_vy+0.00.npz")
-    zl = (r.x0[0, :23], r.x0[0, 23:], np.array([0.5, 0.0, 0.01, -0.01]))
-    zr = (r.x0[1, :23], r.x0[1, 23:], np.array([0.5, 0.0, 0.0, 0.02]))
+    zl = (r.x0[0, :23], r.x0[0, 23:], np.array([0.5, 0.0, 0.55, 0.1, 0.01, -0.01]))
+    zr = (r.x0[1, :23], r.x0[1, 23:], np.array([0.5, 0.0, 0.55, -0.1, 0.0, 0.02]))
     return m, Chart.at(m, "left", *zl), Chart.at(m, "right", *zr)
 
 
@@ -82,19 +82,19 @@ def test_perturbations_are_feasible_and_measured(charts):
     m, ch, _ = charts
     import mujoco
 
-    assert (ch.dim, ch.n_pos, ch.n_vel) == (33, 14, 15)
-    assert np.allclose(ch.E.T @ ch.E, np.eye(33), atol=1e-10)
+    assert (ch.dim, ch.n_pos, ch.n_vel) == (36, 15, 15)
+    assert np.allclose(ch.E.T @ ch.E, np.eye(36), atol=1e-10)
     d = mujoco.MjData(m)
     d.qpos[:] = ch.q
-    phi0, _, Jv0, low = _constraints(m, d, "left")
+    phi0, _, Jv0 = _constraints(m, d, "left")
     eps = default_eps(ch)
     pts = perturbations(ch, eps)
     C = []
     for q, qd, c in pts:
         d.qpos[:] = q
-        phi, _, Jv, _ = _constraints(m, d, "left", low)
-        assert np.abs(phi - phi0).max() < 1e-10  # old stance sole height, pitch, both rods and the guard kept
-        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # old stance sole and rod velocities kept
+        phi, _, Jv = _constraints(m, d, "left")
+        assert np.abs(phi - phi0).max() < 1e-10  # stance sole height, pitch and both rods kept
+        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # stance sole and rod velocities kept
         C.append(ch.coords(q, qd, c)[0])
     dI = np.array(C)[0::2] - np.array(C)[1::2]
     assert np.allclose(np.diag(dI), 2 * eps, rtol=1e-3)  # the projection moves a step by < 0.1 %
@@ -106,13 +106,14 @@ def test_poincare_machinery_recovers_a_linear_maps_eigenvalues(charts):
 
     _, L, R = charts
     rng = np.random.default_rng(3)
-    lam = rng.uniform(-0.3, 0.3, 33)
-    S = np.linalg.qr(rng.normal(size=(33, 33)))[0]  # orthogonal: the eigenvalues are well conditioned
+    n = 36
+    lam = rng.uniform(-0.3, 0.3, n)
+    S = np.linalg.qr(rng.normal(size=(n, n)))[0]  # orthogonal: the eigenvalues are well conditioned
     # a real matrix with these eigenvalues: block-diagonal real form, conjugated by S
     D = np.diag(np.r_[0.83, -0.6, 0.0, 0.0, lam[4:]])
     D[2:4, 2:4] = [[0.5, 0.4], [-0.4, 0.5]]
     A_total = S @ D @ S.T
-    B = rng.normal(size=(33, 33)) + 3 * np.eye(33)  # left step; the right step is A_total B^-1
+    B = rng.normal(size=(n, n)) + 3 * np.eye(n)  # left step; the right step is A_total B^-1
     maps = {"left": (L, R, B), "right": (R, L, A_total @ np.linalg.inv(B))}
     J = {}
     for side, (ch, nxt, A) in maps.items():
@@ -129,6 +130,43 @@ def test_poincare_machinery_recovers_a_linear_maps_eigenvalues(charts):
     assert np.allclose(got, [0.83, np.hypot(0.5, 0.4), np.hypot(0.5, 0.4), 0.6], atol=1e-3)
 
 
+def test_timing_term_recovers_the_average_slope_of_a_quantized_map():
+    """A scalar sampled map with an impact quantized to whole control steps, z' = a z + b M(z), M = ceil(s0 + c z):
+    J_fixed = a (impact step held), dtau = c, the images at M -/+ 1 differ by 2 b; the timing Jacobian a + b c is
+    the rate at which iterating the real (quantized) map contracts a deviation, while a alone is not."""
+    from hzd_jax.lab.poincare import timing_jacobian
+
+    a, b, c, s0 = 0.95, -5e-4, 300.0, 0.37
+    f = lambda z: a * z + b * np.ceil(s0 + c * z)  # noqa: E731
+    J = timing_jacobian(np.array([[a]]), np.array([c]), [-b], [b])  # images at M -/+ 1 about that at M (0)
+    assert J[0, 0] == pytest.approx(a + b * c)
+    # the real map jitters about the fixed point of its average a z + b (s0 + c z + 1/2), by ~|b| / (1 - a - b c)
+    z_bar = b * (s0 + 0.5) / (1 - a - b * c)
+    z, dev = z_bar + 1.0, []
+    for _ in range(11):
+        z = f(z)
+        dev.append(abs(z - z_bar))
+    rate = (dev[10] / dev[0]) ** (1 / 10)
+    assert abs(rate - (a + b * c)) < 0.02 and abs(rate - a) > 0.1
+
+
+def test_gait_curve_tangent_at_the_impact_does_not_depend_on_rounding():
+    """The JVP of a library curve at tau = 0, -0 and a rounded -1e-8 equals the analytic d/dtau (jnp.clip gives
+    1/2 and 0 there: the desired outputs' velocity at an impact step then depended on XLA's rounding)."""
+    import jax
+    import jax.numpy as jnp
+
+    from hzd_jax.gaitlib.library import load_library
+
+    lib = load_library(_lib_file())
+    g, _ = lib.interpolate(jnp.float32(0.5), jnp.float32(0.0))
+    _, d_ref, _ = g.curve("alpha", False, jnp.float32(0.0))
+    f = jax.jit(lambda t: jax.jvp(lambda x: g.curve("alpha", False, x)[0], (t,), (jnp.ones_like(t),))[1])
+    for t in (0.0, -0.0, -1e-8, 1e-8):
+        assert np.allclose(f(jnp.float32(t)), d_ref, rtol=1e-5, atol=1e-6)
+    assert np.allclose(f(jnp.float32(1.5)), 0.0)  # constant beyond the step's end
+
+
 def test_capture_index():
     from hzd_jax.lab.certify import CertifyError, capture_index
 
@@ -140,6 +178,17 @@ def test_capture_index():
 
 
 # ----------------------------------------------------------------------------- file format and info
+_LIB = {}
+
+
+def _lib_file():
+    import tempfile
+
+    if "p" not in _LIB:
+        _LIB["p"] = _library(Path(tempfile.mkdtemp()), ("gait_vx+0.50_vy+0.00.npz",))
+    return _LIB["p"]
+
+
 def _library(tmp_path, names=("gait_vx+0.00_vy+0.00.npz", "gait_vx+0.50_vy+0.00.npz")):
     from hzd_jax.gaitlib.record import GaitRecord, save_library
 

@@ -40,10 +40,18 @@ class Gait:
         return cls(*children)
 
     def curve(self, field: str, stance_right, tau):
-        """(value, d/dtau, d2/dtau2) of `field` for the stance domain at phase tau (clipped to [0, 1])."""
+        """(value, d/dtau, d2/dtau2) of `field` for the stance domain at phase tau (clipped to [0, 1]; a JVP
+        through the value has tangent 1 at tau = 0, also for tau rounded to -0 at an impact, 0 above 1)."""
         coef = getattr(self, field)
         c = jnp.where(stance_right, coef[1], coef[0])
-        return bezier.evaluate_with_derivatives(c, jnp.clip(tau, 0.0, 1.0), jnp)
+        return bezier.evaluate_with_derivatives(c, clip_phase(tau), jnp)
+
+
+def clip_phase(tau):
+    """tau clipped to [0, 1] whose tangent is 1 on [0, 1) (jnp.clip's is 1/2 at tau = 0 and 0 just below it, so
+    the JVP of a curve at an impact step, tau = 0 up to rounding, depended on how XLA rounded tau)."""
+    lo = tau + jax.lax.stop_gradient(jnp.maximum(tau, 0.0) - tau)
+    return jnp.minimum(lo, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -16,14 +16,12 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     hzd_jax.sim.metrics.summarize in the tests), output tracking RMS and peak joint torques (engine
     metrics, hzd_jax.sim.metrics.finalize).
   - stability: the eigenvalues of the stride (Poincaré) map at the closed loop's periodic orbit
-    (hzd_jax.lab.poincare: the map, its reduced coordinates and why). The orbit's section states are
-    the closed-loop run's left- and right-stance step starts near its end; every gait's 2 x 2 x 33
-    central-difference rollouts of one step each (plus one unperturbed restart per section) run in
-    one batched MJX call (chunked). A step start is the control step at which the controller
-    declares the impact; the state recorded there is interpolated to the guard's zero crossing
-    (swing minus stance foot height = impact_height, linear between the two control steps) so that
-    the map does not jump with the 1 ms control grid; a step ended by the time fallback (tau_max)
-    is on the grid already.
+    (hzd_jax.lab.poincare: the section, the map, its reduced coordinates and why). The orbit's section
+    states are the closed-loop run's left- and right-stance states SECTION_STEPS control steps after
+    an impact, near its end, recorded on the control grid with the controller's memory (a restart
+    from one reproduces the run: cert_restart_residual). Per step: an unforced restart, the nominal
+    and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, two
+    with it one step earlier / later (the timing term); all of all gaits in one batched call (chunked).
   - off_grid (`off_grid=N`): N random commands uniform in the grid's box, each walked for `seconds`
     from the nearest gait's initial state in one batched run: survived and velocity error.
 With engine="mujoco" the same rollouts run one by one in MuJoCo C (the independent oracle; used by
@@ -51,6 +49,9 @@ STAGES = ("nlp", "closed_loop", "stability")
 RECORD_HZ = 10
 #: Length of a one-step stability rollout [s] (a step ends by the time fallback, tau_max = 1, at 0.4 s).
 ONE_STEP_SECONDS = 0.5
+#: The Poincaré section: this many control steps after the controller's impact (the impact transient over,
+#: the new stance foot flat, the old one lifted; hzd_jax.lab.poincare).
+SECTION_STEPS = 40
 
 
 class CertifyError(ValueError):
@@ -65,27 +66,34 @@ def _pytree(cls):
 
 @_pytree
 class SectionParams:
-    """Per-robot params of SectionController: inner (the walking controller's Params); stance_right ()
-    bool, v_last (2,) [m/s], v_int (2,) [m]: the controller state to start from (a section state's
-    controller part); n_cap () int32: the impacts n_cap, n_cap + 1, n_cap + 2 are recorded."""
+    """Per-robot params of SectionController: inner (the walking controller's Params); the controller state
+    to start from (a section state's controller part): stance_right () bool, v_last (2,) [m/s], v_mean (2,)
+    [m/s] the mean of the step's velocity samples so far, v_int (2,) [m], n_start () int32 control steps
+    since the step's impact (0: a fresh step); n_cap () int32: the section states after the impacts
+    n_cap, n_cap + 1, ... are recorded (n_start > 0 counts the start as impact 0)."""
 
     inner: object
     stance_right: jax.Array
     v_last: jax.Array
+    v_mean: jax.Array
     v_int: jax.Array
+    n_start: jax.Array
     n_cap: jax.Array
 
 
 @_pytree
 class SectionState:
     inner: object
-    x_prev: jax.Array     # (45,) state at the previous control step
-    g_prev: jax.Array     # () guard there
+    g_prev: jax.Array     # () guard at the previous control step
     n_imp: jax.Array      # () int32 impacts so far
-    cap_x: jax.Array      # (3, 45) section states (interpolated to the guard's zero)
-    cap_c: jax.Array      # (3, 4) v_bar_{k-1}, v_int there
-    cap_event: jax.Array  # (3,) bool: the impact came from the foot-height guard (False: time fallback)
-    cap_k: jax.Array      # (3,) int32 control step of the impact (-1: not reached)
+    k_imp: jax.Array      # () int32 control step of the last impact
+    ev_last: jax.Array    # () bool: the last impact came from the foot-height guard (False: time fallback)
+    tau_last: jax.Array   # () guard crossing's continuous time of the last impact minus its control step [steps]
+    cap_x: jax.Array      # (n_caps, 45) section states
+    cap_c: jax.Array      # (n_caps, 6) v_bar_{k-1}, v_mean, v_int there
+    cap_event: jax.Array  # (n_caps,) bool: ev_last of the impact before each section state
+    cap_tau: jax.Array    # (n_caps,) tau_last of the impact before each section state
+    cap_k: jax.Array      # (n_caps,) int32 control step of each section state (-1: not reached)
     p_start: jax.Array    # (2,) pelvis xy at the current step's start
     s_prev: jax.Array     # (2,) sum of (cos, sin) of the pelvis yaw over the previous step
     s_cur: jax.Array      # (2,) ... over the current step
@@ -97,10 +105,13 @@ class SectionState:
 @dataclasses.dataclass(frozen=True, eq=False)
 class SectionController:
     """The walking controller (hzd_jax.control.lab_adapter.LabWalkingController's), started from a given
-    controller state, recording the closed loop's step starts (section states) and the step-averaged
-    velocity error in its state; ControlInfo.extra carries them (the engine records the last frame)."""
+    controller state, recording the closed loop's section states (SECTION_STEPS control steps after an
+    impact, on the control grid: the observation and the controller's memory before that step's update)
+    and the step-averaged velocity error in its state; ControlInfo.extra carries them (the engine records
+    the last frame). n_caps: how many section states are recorded."""
 
     lab: object  # LabWalkingController
+    n_caps: int = 3
     output_names: tuple = ()
 
     def __post_init__(self):
@@ -116,34 +127,48 @@ class SectionController:
     def init(self, params: SectionParams, obs):
         w = self.lab.walking
         inner = w.init(params.inner, obs, stance_right=params.stance_right, v_last=params.v_last)
-        inner = dataclasses.replace(inner, v_int=jnp.asarray(params.v_int, inner.v_int.dtype))
         dt = obs.qpos.dtype
+        n0 = params.n_start.astype(dt)
+        inner = dataclasses.replace(inner, v_int=jnp.asarray(params.v_int, inner.v_int.dtype),
+                                    t_impact=jnp.asarray(obs.time, dt) - n0 * CONTROL_DT,
+                                    v_sum=(params.v_mean * n0).astype(inner.v_sum.dtype),
+                                    n_samples=n0.astype(inner.n_samples.dtype),
+                                    command=jnp.asarray(obs.command, inner.command.dtype))  # the filter's state
         x = jnp.concatenate([obs.qpos, obs.qvel])
-        return SectionState(inner=inner, x_prev=x, g_prev=self._guard(params, obs.qpos, params.stance_right).astype(dt),
-                            n_imp=jnp.zeros((), jnp.int32), cap_x=jnp.tile(x[None], (3, 1)),
-                            cap_c=jnp.zeros((3, 4), dt), cap_event=jnp.zeros(3, bool),
-                            cap_k=jnp.full(3, -1, jnp.int32), p_start=obs.qpos[:2], s_prev=jnp.zeros(2, dt),
+        nc = self.n_caps
+        return SectionState(inner=inner, g_prev=self._guard(params, obs.qpos, params.stance_right).astype(dt),
+                            n_imp=jnp.zeros((), jnp.int32), k_imp=-params.n_start.astype(jnp.int32),
+                            ev_last=jnp.zeros((), bool), tau_last=jnp.zeros((), dt),
+                            cap_x=jnp.tile(x[None], (nc, 1)), cap_c=jnp.zeros((nc, 6), dt),
+                            cap_event=jnp.zeros(nc, bool), cap_tau=jnp.zeros(nc, dt),
+                            cap_k=jnp.full(nc, -1, jnp.int32), p_start=obs.qpos[:2], s_prev=jnp.zeros(2, dt),
                             s_cur=jnp.zeros(2, dt), k_start=jnp.asarray(-1, jnp.int32),
                             verr_max=jnp.zeros((), dt), n_judged=jnp.zeros((), jnp.int32))
 
     def step(self, params: SectionParams, st: SectionState, obs):
         dt = obs.qpos.dtype
+        k = jnp.round(obs.time / CONTROL_DT).astype(jnp.int32)
+        # the section state: this control step's observation and the controller's memory before its update
+        x = jnp.concatenate([obs.qpos, obs.qvel])
+        v_mean = st.inner.v_sum / jnp.maximum(st.inner.n_samples, 1.0)
+        c = jnp.concatenate([st.inner.v_last, v_mean, st.inner.v_int]).astype(dt)
+        at = (k - st.k_imp == SECTION_STEPS) & (st.n_imp >= params.n_cap)
+        hit = at & (st.n_imp - params.n_cap == jnp.arange(self.n_caps))  # (n_caps,)
+        cap_x = jnp.where(hit[:, None], x[None], st.cap_x)
+        cap_c = jnp.where(hit[:, None], c[None], st.cap_c)
+        cap_event = jnp.where(hit, st.ev_last, st.cap_event)
+        cap_tau = jnp.where(hit, st.tau_last, st.cap_tau)
+        cap_k = jnp.where(hit, k, st.cap_k)
+        # the step machine, and the guard (with the stance before this step's update) at this step
         g = self._guard(params, obs.qpos, st.inner.stance_right).astype(dt)
         p = params.inner.replace(command=jnp.asarray(obs.command, params.inner.kp.dtype))
         ctrl, inner, info = self.lab.walking.step(p, st.inner, obs, self.lab.library)
         imp = info.impact
-        x = jnp.concatenate([obs.qpos, obs.qvel])
-        event = imp & (g <= 0.0)
-        s = jnp.where(event & (st.g_prev > g), jnp.clip(st.g_prev / jnp.where(st.g_prev > g, st.g_prev - g, 1.0), 0.0, 1.0), 1.0)
-        xc = st.x_prev + s * (x - st.x_prev)
-        xc = xc.at[3:7].set(xc[3:7] / jnp.linalg.norm(xc[3:7]))
+        # continuous crossing time of g = 0, linear between this step and the previous one (a smooth function of
+        # the state, also for an impact forced by the time fallback): -1 < tau <= 0 for a guard impact
+        den = st.g_prev - g
+        tau_cross = jnp.where(jnp.abs(den) > 1e-9, st.g_prev / jnp.where(jnp.abs(den) > 1e-9, den, 1.0), 1.0) - 1.0
         n_imp = st.n_imp + imp.astype(jnp.int32)
-        k = jnp.round(obs.time / CONTROL_DT).astype(jnp.int32)
-        hit = imp & (n_imp == params.n_cap + jnp.arange(3))  # (3,)
-        cap_x = jnp.where(hit[:, None], xc[None], st.cap_x)
-        cap_c = jnp.where(hit[:, None], jnp.concatenate([inner.v_last, st.inner.v_int])[None], st.cap_c)
-        cap_event = jnp.where(hit, event, st.cap_event)
-        cap_k = jnp.where(hit, k, st.cap_k)
         # step-averaged velocity (hzd_jax.sim.metrics.step_velocities): pelvis displacement over a step in the
         # frame of the circular-mean yaw over it and the step before it, judged for steps ending after SETTLE_TIME
         q = obs.qpos
@@ -158,12 +183,14 @@ class SectionController:
         err = jnp.linalg.norm(v - obs.command)
         judged = done & (k.astype(dt) * CONTROL_DT > SETTLE_TIME) & jnp.isfinite(err)
         new = SectionState(
-            inner=inner, x_prev=x, g_prev=g, n_imp=n_imp, cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_k=cap_k,
+            inner=inner, g_prev=g, n_imp=n_imp, k_imp=jnp.where(imp, k, st.k_imp),
+            ev_last=jnp.where(imp, g <= 0.0, st.ev_last), tau_last=jnp.where(imp, tau_cross, st.tau_last),
+            cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_tau=cap_tau, cap_k=cap_k,
             p_start=jnp.where(imp, q[:2], st.p_start), s_prev=jnp.where(imp, st.s_cur, st.s_prev),
             s_cur=jnp.where(imp, jnp.zeros(2, dt), s_cur), k_start=jnp.where(imp, k, st.k_start),
             verr_max=jnp.where(judged, jnp.maximum(st.verr_max, err), st.verr_max),
             n_judged=st.n_judged + judged.astype(jnp.int32))
-        extra = dict(cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_k=cap_k, n_imp=n_imp,
+        extra = dict(cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_tau=cap_tau, cap_k=cap_k, n_imp=n_imp,
                      verr_max=new.verr_max, n_judged=new.n_judged)
         return ctrl, new, ControlInfo(tracking_error=info.y, phase=jnp.clip(info.tau, 0.0, 1.0), impact=imp,
                                       extra=extra)
@@ -178,6 +205,7 @@ class Runner:
     library: str
     engine: str = "mjx"
     chunk: int = 4096
+    n_caps: int = 3
 
     def __post_init__(self):
         from ..control.lab_adapter import make_walking_spec
@@ -190,18 +218,27 @@ class Runner:
             raise CertifyError(f"engine must be mjx or mujoco, got {self.engine!r}")
         self.m = assets.load_model("flat")
         self.spec = make_walking_spec(self.m, self.library, model_hash=assets.file_hash())
-        self.ctl = SectionController(self.spec.controller)
+        self.ctl = SectionController(self.spec.controller, self.n_caps)
         self.ids = eng.scene_ids(self.m)
         self.mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
         self._compiled, self._setups = {}, {}
 
-    def params(self, command, stance_right=False, v_last=None, v_int=(0.0, 0.0), n_cap=10 ** 6) -> SectionParams:
+    def params(self, command, stance_right=False, v_last=None, v_int=(0.0, 0.0), v_mean=(0.0, 0.0), n_start=0,
+               n_cap=10 ** 6, impact_after: int | None = None) -> SectionParams:
+        """SectionParams of one robot. impact_after = M: the step's impact forced at the M-th control step after
+        the start (the time fallback tau_max set to it, the foot-height guard off: impact_tau_min out of reach)."""
         from ..control.gaits import clip_to_grid
 
         dt = self.spec.params.kp.dtype
         vl = clip_to_grid(self.ctl.lab.library, jnp.asarray(command, dt)) if v_last is None else jnp.asarray(v_last, dt)
-        return SectionParams(inner=self.spec.params, stance_right=jnp.asarray(bool(stance_right)), v_last=vl,
-                             v_int=jnp.asarray(v_int, dt), n_cap=jnp.asarray(int(n_cap), jnp.int32))
+        inner = self.spec.params
+        if impact_after is not None:
+            T = self.ctl.lab.walking.step_time
+            inner = inner.replace(tau_max=jnp.asarray((int(n_start) + int(impact_after)) * CONTROL_DT / T, dt),
+                                  impact_tau_min=jnp.asarray(1e3, dt))
+        return SectionParams(inner=inner, stance_right=jnp.asarray(bool(stance_right)), v_last=vl,
+                             v_mean=jnp.asarray(v_mean, dt), v_int=jnp.asarray(v_int, dt),
+                             n_start=jnp.asarray(int(n_start), jnp.int32), n_cap=jnp.asarray(int(n_cap), jnp.int32))
 
     def run(self, seconds: float, starts, params, commands) -> tuple[dict, dict]:
         """(finalized engine metrics {column: (n,)}, section data {key: (n, ...)}) of n robots: starts
@@ -260,7 +297,7 @@ class Runner:
 
 
 def capture_index(seconds: float) -> int:
-    """The impact n_cap (even: a left-stance step start) whose steps n_cap .. n_cap + 2 all end within
+    """The impact n_cap (even: into a left-stance step) whose steps n_cap .. n_cap + 2 all end within
     `seconds` of a run started at a left-stance step start (a step lasts at most STEP_TIME)."""
     n_min = int(np.floor(seconds / STEP_TIME - 0.5))
     n_cap = 2 * ((n_min - 2) // 2)
@@ -274,7 +311,8 @@ def capture_index(seconds: float) -> int:
 def closed_loop(runner: Runner, cells, commands, starts, seconds: float) -> dict:
     """Every gait of `cells` walked at its command from its start, one batched run. Returns per-gait arrays
     (n,): survived, velocity_error, out_rmse, tau_peak, walks (survived and velocity_error <= 0.05), the
-    section states (cap_x (n, 3, 45), cap_c (n, 3, 4), cap_event, cap_k, n_imp) and the engine columns."""
+    section states after the impacts n_cap .. n_cap + 2 (cap_x (n, 3, 45), cap_c (n, 3, 6), cap_event, cap_tau,
+    cap_k; `sections_of`), n_imp and the engine columns."""
     n_cap = capture_index(seconds)
     params = [runner.params(c, n_cap=n_cap) for c in commands]
     cols, ex = runner.run(seconds, starts, params, commands)
@@ -285,62 +323,129 @@ def closed_loop(runner: Runner, cells, commands, starts, seconds: float) -> dict
             "columns": cols, "n_cap": n_cap, **ex}
 
 
-def stability(runner: Runner, sections: list, eps_scale: float = 1e-3, dims: int | None = None) -> list[dict]:
-    """The stride map's spectrum at each orbit of `sections`: a list of (z_left, z_right, z_left_next, command),
-    each z = (qpos (23,), qvel (22,), c (4,)) a left / right / next left step start. All perturbed
-    one-step rollouts of all orbits run in one batched call. dims < 33 restricts the differences to the
+def stability(runner: Runner, orbits: list, eps_scale: float = 1e-3, dims: int | None = None) -> list[dict]:
+    """The stride map's spectrum at each orbit of `orbits`: a list of (sections, command), sections the
+    closed loop's section states of one gait (`sections_of`: a left-stance one, the next right-stance one,
+    the next left-stance one). Per step (left, right): an unforced restart (the restart residual), the
+    nominal and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, and
+    (for a step ended by the guard) two with it forced one step earlier / later (hzd_jax.lab.poincare's
+    timing term), all of all orbits in one batched call. dims < 36 restricts the differences to the
     first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
-    from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum
+    from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum, timing_jacobian
 
     m = runner.m
     jobs, starts, params, cmds = [], [], [], []
-    for g, (zl, zr, zl2, cmd) in enumerate(sections):
-        for side, z, z_next in (("left", zl, zr), ("right", zr, zl2)):
-            ch = Chart.at(m, side, *z)
+
+    def add(z, cmd, side, **kw):
+        q, qd, c = z
+        starts.append((q, qd))
+        params.append(runner.params(cmd, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
+                                    n_start=SECTION_STEPS, n_cap=1, **kw))
+        cmds.append(cmd)
+
+    for g, (secs, cmd) in enumerate(orbits):
+        for i, side in enumerate(("left", "right")):
+            z, z_next = secs[i], secs[i + 1]
+            M = int(z_next["k"]) - SECTION_STEPS - int(z["k"])
+            timed = bool(z_next["event"])
+            ch = Chart.at(m, side, z["q"], z["qd"], z["c"])
             pts = [(ch.q, ch.qd, ch.c)] + perturbations(ch, default_eps(ch, eps_scale), dims)
-            jobs.append((g, side, ch, pts, z_next))
-            for q, qd, c in pts:
-                starts.append((q, qd))
-                params.append(runner.params(cmd, stance_right=side == "right", v_last=c[:2], v_int=c[2:], n_cap=1))
-                cmds.append(cmd)
+            add(pts[0], cmd, side)  # unforced restart
+            for pt in pts:
+                add(pt, cmd, side, impact_after=M)
+            for dm in ((-1, 1) if timed else ()):
+                add(pts[0], cmd, side, impact_after=M + dm)
+            jobs.append((g, side, ch, pts, z_next, timed))
+    count = {}
+    for g, _, _, pts, _, timed in jobs:
+        count[g] = count.get(g, 0) + 1 + len(pts) + (2 if timed else 0)
     cols, ex = runner.run(ONE_STEP_SECONDS, starts, params, cmds)
-    charts = {(g, side): ch for g, side, ch, _, _ in jobs}
+    charts = {(g, side): ch for g, side, ch, _, _, _ in jobs}
     per, row = {}, 0
-    for g, side, ch, pts, z_next in jobs:
-        sl = slice(row, row + len(pts))
-        row += len(pts)
+    for g, side, ch, pts, z_next, timed in jobs:
+        n_rows = 1 + len(pts) + (2 if timed else 0)
+        sl = slice(row, row + n_rows)
+        row += n_rows
         # outputs in the chart of the next section of the stride: left step -> right chart, right step -> the
         # left chart (the same as the left step's input: J_right @ J_left maps the left chart to itself)
         nxt = charts[(g, "right" if side == "left" else "left")]
-        ok = cols["survived"][sl] & (ex["n_imp"][sl] >= 1)
-        c_in = np.array([ch.coords(q, qd, c)[0] for q, qd, c in pts[1:]])
+        ok = cols["survived"][sl] & (ex["cap_k"][sl, 0] >= 0)
         outs = [nxt.coords(x[:23], x[23:], cc) for x, cc in zip(ex["cap_x"][sl, 0], ex["cap_c"][sl, 0])]
         c_out = np.array([a for a, _ in outs])
-        ref, _ = nxt.coords(*z_next)
-        per[(g, side)] = dict(ok=bool(ok.all()), J=jacobian(c_in, c_out[1:]), leak=float(max(lk for _, lk in outs[1:])),
+        tau = np.asarray(ex["cap_tau"][sl, 0], float)
+        c_in = np.array([ch.coords(*p)[0] for p in pts[1:]])
+        ref, _ = nxt.coords(z_next["q"], z_next["qd"], z_next["c"])
+        P = slice(2, 1 + len(pts))  # the perturbed rollouts
+        J_fixed = jacobian(c_in, c_out[P])
+        n = J_fixed.shape[1]
+        if timed:
+            dtau = jacobian(c_in, tau[P, None])[0]
+            J = timing_jacobian(J_fixed, dtau, c_out[-2], c_out[-1])
+        else:
+            dtau, J = np.zeros(n), J_fixed
+        per[(g, side)] = dict(ok=bool(ok.all()), J=J, J_fixed=J_fixed, dtau=dtau,
+                              leak=float(max(lk for _, lk in outs[2:])),
                               restart=float(np.linalg.norm(c_out[0] - ref)),
-                              events=float(np.mean(ex["cap_event"][sl, 0])))
+                              forced=float(np.linalg.norm(c_out[1] - ref)), events=float(timed))
     out = []
-    for g, (zl, _, zl2, _) in enumerate(sections):
+    for g, (secs, _) in enumerate(orbits):
         L, R = per[(g, "left")], per[(g, "right")]
         n = L["J"].shape[1]
         sp = stride_spectrum(L["J"][:n], R["J"][:n])
-        fp, _ = charts[(g, "left")].coords(*zl2)
+        sp_fixed = stride_spectrum(L["J_fixed"][:n], R["J_fixed"][:n])
+        fp, _ = charts[(g, "left")].coords(secs[2]["q"], secs[2]["qd"], secs[2]["c"])
         out.append({"spectral_radius": sp["spectral_radius"], "eigenvalues": sp["eigenvalues"],
+                    "spectral_radius_fixed_timing": sp_fixed["spectral_radius"],
                     "valid": L["ok"] and R["ok"], "leak": max(L["leak"], R["leak"]),
-                    "restart_residual": max(L["restart"], R["restart"]), "fixed_point_residual": float(np.linalg.norm(fp)),
-                    "guard_events": 0.5 * (L["events"] + R["events"]), "dim": n, "J_left": L["J"], "J_right": R["J"]})
+                    "restart_residual": max(L["restart"], R["restart"]),
+                    "forced_restart_residual": max(L["forced"], R["forced"]),
+                    "fixed_point_residual": float(np.linalg.norm(fp)),
+                    "guard_events": 0.5 * (L["events"] + R["events"]), "dim": n, "rollouts": count[g],
+                    "J_left": L["J"], "J_right": R["J"]})
     return out
 
 
 def sections_of(cl: dict) -> list:
-    """(z_left, z_right, z_left_next, None) per gait of a closed_loop result (commands filled by the caller)."""
+    """The recorded section states of each gait of a closed_loop result: per gait a list of dicts q (23,),
+    qd (22,), c (6,) (v_bar_{k-1}, v_mean, v_int), k (control step), event (the impact before it came from
+    the guard), tau (its guard crossing's time minus its control step) (left stance first)."""
     out = []
     for i in range(len(cl["cells"])):
-        z = [(cl["cap_x"][i, s, :23].astype(float), cl["cap_x"][i, s, 23:].astype(float),
-              cl["cap_c"][i, s].astype(float)) for s in range(3)]
-        out.append((z[0], z[1], z[2]))
+        out.append([dict(q=cl["cap_x"][i, s, :23].astype(float), qd=cl["cap_x"][i, s, 23:].astype(float),
+                         c=cl["cap_c"][i, s].astype(float), k=int(cl["cap_k"][i, s]),
+                         event=bool(cl["cap_event"][i, s]), tau=float(cl["cap_tau"][i, s]))
+                    for s in range(cl["cap_x"].shape[1])])
     return out
+
+
+def perturbation_decay(runner: Runner, section: dict, command, side: str = "left", scale: float = 0.02,
+                       n_dirs: int = 4, seed: int = 0) -> dict:
+    """The sanity oracle of the stride map's spectral radius: the closed loop restarted (unforced) from a
+    section state and from n_dirs random perturbations of it (size `scale` in reduced coordinates, each
+    coordinate scaled by poincare.default_eps), the section states of runner.n_caps steps recorded, and the
+    deviation from the unperturbed run measured in the start's chart at every second section (one per
+    stride). Returns dev (n_dirs, n_strides) and the fitted per-stride decay rate (geometric mean of the
+    ratio of successive deviations, over the strides above the first)."""
+    from .poincare import Chart, default_eps
+
+    ch = Chart.at(runner.m, side, section["q"], section["qd"], section["c"])
+    rng = np.random.default_rng(seed)
+    e = default_eps(ch, 1.0)
+    pts = [(ch.q, ch.qd, ch.c)] + [ch.point(scale * e * d / np.linalg.norm(d)) for d in rng.normal(size=(n_dirs, ch.dim))]
+    params = [runner.params(command, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
+                            n_start=SECTION_STEPS, n_cap=1) for _, _, c in pts]
+    seconds = (runner.n_caps + 1) * STEP_TIME
+    cols, ex = runner.run(seconds, [(q, qd) for q, qd, _ in pts], params, [command] * len(pts))
+    idx = list(range(1, runner.n_caps, 2))  # sections of the start's stance, one per stride
+    dev = np.zeros((n_dirs, len(idx)))
+    base = [ch.coords(ex["cap_x"][0, s][:23], ex["cap_x"][0, s][23:], ex["cap_c"][0, s])[0] for s in idx]
+    for r in range(1, len(pts)):
+        for j, s in enumerate(idx):
+            a, _ = ch.coords(ex["cap_x"][r, s][:23], ex["cap_x"][r, s][23:], ex["cap_c"][r, s])
+            dev[r - 1, j] = np.linalg.norm((a - base[j]) / e)
+    ok = bool(cols["survived"].all() and (ex["cap_k"][:, idx] >= 0).all())
+    ratio = dev[:, 1:] / dev[:, :-1]
+    return {"dev": dev, "rate": float(np.exp(np.mean(np.log(ratio)))) if ok else float("nan"), "ok": ok}
 
 
 def coefficient_residual(m, arrays: dict, i: int, j: int) -> float:
@@ -476,8 +581,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         say(f"closed loop: {cmeta['closed_loop']['walked']}/{len(cells)} walk {seconds:g} s within "
             f"{VELOCITY_TOLERANCE} m/s (worst {cmeta['closed_loop']['worst_velocity_error']})")
     if "stability" in only:
-        ok = [k for k in range(len(cells)) if cl["survived"][k] and cl["n_imp"][k] >= cl["n_cap"] + 2]
-        secs = [(*sections_of(cl)[k], commands[k]) for k in ok]
+        ok = [k for k in range(len(cells)) if cl["survived"][k] and (cl["cap_k"][k] >= 0).all()]
+        secs = [(sections_of(cl)[k], commands[k]) for k in ok]
         t1 = time.perf_counter()
         st = stability(runner, secs, eps, dims)
         rho = np.full(len(cells), np.nan)
@@ -493,8 +598,9 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         n_dir = st[0]["dim"] if st else 0
         cmeta["stability"] = {
             "map": "stride (left step then right step), each step's Jacobian by central differences",
-            "coordinates": "33 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 33 (sub-block)",
-            "eps": eps, "rollouts": len(secs) * 2 * (2 * n_dir + 1), "wall_seconds": time.perf_counter() - t1,
+            "section": f"{SECTION_STEPS} control steps after the controller's impact",
+            "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
+            "eps": eps, "rollouts": int(sum(s["rollouts"] for s in st)), "wall_seconds": time.perf_counter() - t1,
             "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
             "worst": _cell_speed(cells, rho, vx, vy),
             "eigenvalues": {f"{vx[cells[k][0]]:+.2f},{vy[cells[k][1]]:+.2f}": s["eigenvalues"] for k, s in zip(ok, st)},
@@ -580,15 +686,15 @@ def mujoco_check(library, cells, commands, starts, seconds, ok, st, k: int, eps,
     out = []
     for g in pick:
         cl = closed_loop(r, [cells[g]], commands[g:g + 1], [starts[g]], seconds)
-        if not (cl["survived"][0] and cl["n_imp"][0] >= cl["n_cap"] + 2):
+        if not (cl["survived"][0] and (cl["cap_k"][0] >= 0).all()):
             out.append({"vx": float(vx[cells[g][0]]), "vy": float(vy[cells[g][1]]), "mujoco": None})
             continue
-        s = stability(r, [(*sections_of(cl)[0], commands[g])], eps, dims)[0]
+        s = stability(r, [(sections_of(cl)[0], commands[g])], eps, dims)[0]
         out.append({"vx": float(vx[cells[g][0]]), "vy": float(vy[cells[g][1]]), "mujoco": s["spectral_radius"],
                     "mjx": st[ok.index(g)]["spectral_radius"]})
     return out
 
 
 __all__ = ["certify", "SectionController", "SectionParams", "Runner", "closed_loop", "stability", "sections_of",
-           "coefficient_residual", "off_grid_check", "mujoco_check", "capture_index", "CertifyError",
+           "coefficient_residual", "off_grid_check", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
            "VELOCITY_TOLERANCE", "STAGES"]

@@ -1,33 +1,41 @@
 """The step-to-step (Poincaré) return map of the closed loop, linearized by finite differences (NumPy + MuJoCo C).
 
-The closed loop's state at a step's start (the controller's impact: swing foot down, legs swapped) is
+The section is a fixed phase of the controller's step: SECTION_STEPS (40) control steps after the
+controller declares an impact (hzd_jax.lab.certify), when the impact transient is over, the new stance
+foot is flat on the ground and the old one is in the air (measured on (0.5, 0): it lifts within 13 ms).
+A section state is a state of the sampled closed loop *on the control grid*, so a rollout restarted
+from it reproduces the run (the restart residual of the certificate):
 
-    z = (qpos (23), qvel (22), v_bar_{k-1} (2), v_int (2))
+    z = (qpos (23), qvel (22), v_bar_{k-1} (2), v_mean (2), v_int (2))
 
-(the robot and the controller's memory that carries over an impact: the previous step's average
-velocity, which selects the next step's gait, and the velocity regulator's integral). The map
-linearized is the **stride map** P = P_R o P_L: P_L takes the state at a left-stance step's start to
-the next (right-stance) step's start, P_R back to the next left-stance start. Each one-step map is
-linearized on its own (one impact per perturbed rollout, no impact inside it whose time
-quantization could enter the differences) and the two Jacobians are multiplied. The stride map is
-the return map of every gait: the one-step map with a left/right mirror returns only for the
-symmetric vy = 0 gaits (the mirror image of a vy != 0 gait's right step is the left step of the gait
-at -vy). Its eigenvalues are the orbit's Floquet multipliers per stride (two steps).
+(the robot and the controller's memory at that phase: the previous step's average velocity, which
+selects the gait, the mean of the current step's velocity samples so far, and the velocity
+regulator's integral; the step phase itself is fixed by the section). The map linearized is the
+**stride map** P = P_R o P_L: P_L takes a left-stance section state to the next (right-stance) one,
+P_R back to the next left-stance one; each one-step Jacobian is computed on its own and the two are
+multiplied. The stride map is the return map of every gait (the one-step map with a mirror returns
+only for the vy = 0 gaits). Its eigenvalues are the orbit's multipliers per stride (two steps).
 
-The section is the guard's zero crossing (the recorded state is interpolated to it, see
-hzd_jax.lab.certify): the new stance foot touches down, still moving, the old stance foot is flat on
-the ground. Reduced coordinates (a Chart at a section state z*, all in the *aligned* frame of
-`align`: base x, y = 0 and pelvis yaw = 0, because the closed loop is invariant to translations and
-yaw on flat ground, directions whose multiplier is 1 by symmetry):
-  - positions: the tangent directions dq (22, MuJoCo's qvel space) that keep the old stance sole's
-    height and pitch, both achilles rods' lengths and the guard (the touching foot's lowest point at
-    the old sole's height) (from MuJoCo C's site and tendon Jacobians), and leave base x, y and the
-    pelvis yaw unchanged to first order (so that `align` is the identity on them to first order):
-    22 - 5 - 3 = 14 directions;
-  - velocities: the dqd (22) in the null space of the velocity constraints (old stance sole x, y, z,
-    pitch, yaw and the rods; the touching foot's velocity is free): 22 - 7 = 15 directions;
-  - the controller's v_bar_{k-1} and v_int: 4.
-33 coordinates, an orthonormal basis E (48 x 33) from SVDs. A perturbed state is z* moved along E
+The impact that ends a step is declared at the first control step at which the swing foot is low
+enough, so the map is piecewise smooth with jumps of one control period. Each one-step Jacobian is
+J = J_M + dz'/dM (x) dtau/dz (`timing_jacobian`): J_M with the impact forced at the nominal control
+step M (the time fallback set to it, the foot-height guard off), plus the effect of moving the impact
+by the guard crossing's continuous time tau (the guard interpolated between the two control steps
+around the impact, a smooth function of the state); dz'/dM from two more rollouts with the impact
+forced one step earlier and one step later. This is the map the closed loop follows on average,
+with a bounded jitter of one control period that the differences never straddle.
+
+Reduced coordinates (a Chart at a section state z*, all in the *aligned* frame of `align`: base x,
+y = 0 and pelvis yaw = 0, because the closed loop is invariant to translations and yaw on flat
+ground, directions whose multiplier is 1 by symmetry):
+  - positions: the tangent directions dq (22, MuJoCo's qvel space) that keep the stance sole's height
+    and pitch and both achilles rods' lengths (from MuJoCo C's site and tendon Jacobians), and leave
+    base x, y and the pelvis yaw unchanged to first order (so that `align` is the identity on them to
+    first order): 22 - 4 - 3 = 15 directions;
+  - velocities: the dqd (22) in the null space of the velocity constraints (stance sole x, y, z,
+    pitch, yaw and the rods): 22 - 7 = 15 directions;
+  - the controller's memory: 6.
+36 coordinates, an orthonormal basis E (51 x 36) from SVDs. A perturbed state is z* moved along E
 then projected back onto the constraints (Gauss-Newton on the position constraints, minimum-norm
 velocity correction), and its coordinates are *measured* (E^T of its difference to z*), so the
 Jacobian J = dOut dIn^-1 of central differences does not assume the projection is exact. The
@@ -42,7 +50,7 @@ import numpy as np
 
 from ..model import spec
 
-N_CTRL = 4  # v_bar_{k-1} (2), v_int (2)
+N_CTRL = 6  # v_bar_{k-1} (2), v_mean (2), v_int (2)
 
 
 def _yaw(q):
@@ -68,36 +76,24 @@ def align(q, qd):
     return q, qd
 
 
-def _lowest_site(m, d, side: str) -> int:
-    """Site id of the lower of the toe and heel points of a foot."""
-    ids = [m.site(f"{side}_{k}").id for k in ("toe", "heel")]
-    return ids[int(np.argmin(d.site_xpos[ids, 2]))]
-
-
-def _constraints(m, d, side: str, low: int | None = None):
-    """(phi_pos (5,), J_pos (5, nv), J_vel (7, nv), low) at d's qpos, at the start of a `side`-stance step
-    (the touch-down of the `side` foot, the other foot still flat on the ground): the other sole's z and
-    ZYX pitch, the two achilles lengths and the guard (height of the `side` foot's lowest point `low`
-    above the other sole) for positions; the other sole's x, y, z, pitch, yaw and the rods for velocities
-    (the touching foot is still moving down)."""
+def _constraints(m, d, side: str):
+    """(phi_pos (4,), J_pos (4, nv), J_vel (7, nv)) at d's qpos, on a `side`-stance step: the stance
+    sole's z and ZYX pitch and the two achilles lengths for positions; the stance sole's x, y, z, pitch,
+    yaw and the rods for velocities (the swing foot is free)."""
     import mujoco
 
     from ..gait.check import _sole_jacobian
     from ..model.mjutil import tendon_jacobian
 
     mujoco.mj_fwdPosition(m, d)
-    old = spec.other(side)
-    sid = m.site(f"{old}_sole").id
+    sid = m.site(f"{side}_sole").id
     R = d.site_xmat[sid].reshape(3, 3)
     pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
     tids = [m.tendon(f"{s}_achilles").id for s in spec.SIDES]
-    Js = _sole_jacobian(m, d, old)
+    Js = _sole_jacobian(m, d, side)
     Jt = tendon_jacobian(m, d)[tids]
-    low = _lowest_site(m, d, side) if low is None else low
-    jp = np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jp, None, low)
-    phi = np.r_[d.site_xpos[sid, 2], pitch, d.ten_length[tids], d.site_xpos[low, 2] - d.site_xpos[sid, 2]]
-    return phi, np.vstack([Js[[2, 3]], Jt, jp[2] - Js[2]]), np.vstack([Js, Jt]), low
+    phi = np.r_[d.site_xpos[sid, 2], pitch, d.ten_length[tids]]
+    return phi, np.vstack([Js[[2, 3]], Jt]), np.vstack([Js, Jt])
 
 
 def _null(A, tol=1e-9):
@@ -108,9 +104,9 @@ def _null(A, tol=1e-9):
 
 @dataclasses.dataclass
 class Chart:
-    """Reduced coordinates at a section state (aligned): q (23,), qd (22,), c (4,) = (v_bar, v_int);
-    side: the stance leg ('left'/'right'); E (48, n) orthonormal basis (columns: positions, then
-    velocities, then the controller's 4)."""
+    """Reduced coordinates at a section state (aligned): q (23,), qd (22,), c (6,) = (v_bar, v_mean, v_int);
+    side: the stance leg ('left'/'right'); E (51, n) orthonormal basis (columns: positions, then
+    velocities, then the controller's 6)."""
 
     m: object
     side: str
@@ -120,7 +116,6 @@ class Chart:
     E: np.ndarray
     n_pos: int
     n_vel: int
-    low: int
 
     @classmethod
     def at(cls, m, side: str, q, qd, c) -> "Chart":
@@ -129,7 +124,7 @@ class Chart:
         q, qd = align(q, qd)
         d = mujoco.MjData(m)
         d.qpos[:] = q
-        _, Jp, Jv, low = _constraints(m, d, side)
+        _, Jp, Jv = _constraints(m, d, side)
         nv = m.nv
         cyc = np.zeros((3, nv))  # the gradients of base x, y and pelvis yaw (what `align` sets to 0)
         cyc[0, 0] = cyc[1, 1] = 1.0
@@ -144,14 +139,14 @@ class Chart:
         E[:nv, :Nq.shape[1]] = Nq
         E[nv:2 * nv, Nq.shape[1]:Nq.shape[1] + Nv.shape[1]] = Nv
         E[2 * nv:, Nq.shape[1] + Nv.shape[1]:] = np.eye(N_CTRL)
-        return cls(m, side, q, qd, np.asarray(c, float), E, Nq.shape[1], Nv.shape[1], low)
+        return cls(m, side, q, qd, np.asarray(c, float), E, Nq.shape[1], Nv.shape[1])
 
     @property
     def dim(self) -> int:
         return self.E.shape[1]
 
     def delta(self, q, qd, c) -> np.ndarray:
-        """(48,) difference of state (q, qd, c) (aligned here) to the chart's state."""
+        """(51,) difference of state (q, qd, c) (aligned here) to the chart's state."""
         import mujoco
 
         q, qd = align(q, qd)
@@ -168,7 +163,7 @@ class Chart:
 
     def point(self, a, project: bool = True):
         """(q, qd, c) of the state at reduced coordinates a (dim,); with project, moved back onto the
-        constraints (positions: Gauss-Newton on the 4 position constraints; velocities: the
+        constraints (positions: Gauss-Newton on the position constraints; velocities: the
         minimum-norm change that keeps the velocity constraints' values of the chart state)."""
         import mujoco
 
@@ -181,13 +176,13 @@ class Chart:
         if project:
             d = mujoco.MjData(m)
             d.qpos[:] = self.q
-            phi0, _, Jv0, _ = _constraints(m, d, self.side, self.low)
+            phi0, _, Jv0 = _constraints(m, d, self.side)
             for _ in range(3):
                 d.qpos[:] = q
-                phi, Jp, _, _ = _constraints(m, d, self.side, self.low)
+                phi, Jp, _ = _constraints(m, d, self.side)
                 mujoco.mj_integratePos(m, q, -np.linalg.pinv(Jp) @ (phi - phi0), 1.0)
             d.qpos[:] = q
-            _, _, Jv, _ = _constraints(m, d, self.side, self.low)
+            _, _, Jv = _constraints(m, d, self.side)
             qd = qd - np.linalg.pinv(Jv) @ (Jv @ qd - Jv0 @ self.qd)
         return q, qd, c
 
@@ -207,11 +202,10 @@ def perturbations(chart: Chart, eps, dims: int | None = None):
 
 
 def default_eps(chart: Chart, scale: float = 1e-3) -> np.ndarray:
-    """Steps per coordinate: `scale` for positions [m, rad] and v_int [m], 5 x scale for velocities [m/s, rad/s]
-    and v_bar [m/s]."""
+    """Steps per coordinate: `scale` for positions [m, rad] and v_int [m], 5 x scale for velocities [m/s, rad/s],
+    v_bar and v_mean [m/s]."""
     e = np.full(chart.dim, scale)
-    e[chart.n_pos:chart.n_pos + chart.n_vel] = 5 * scale
-    e[chart.n_pos + chart.n_vel:chart.n_pos + chart.n_vel + 2] = 5 * scale
+    e[chart.n_pos:chart.n_pos + chart.n_vel + 4] = 5 * scale
     return e
 
 
@@ -225,6 +219,13 @@ def jacobian(c_in: np.ndarray, c_out: np.ndarray) -> np.ndarray:
     return np.linalg.solve(dI[:, :n], dO).T
 
 
+def timing_jacobian(J_fixed: np.ndarray, dtau: np.ndarray, z_early: np.ndarray, z_late: np.ndarray) -> np.ndarray:
+    """The one-step Jacobian with the impact's timing: J_fixed (n_out, n) with the impact forced at the nominal
+    control step M, dtau (n,) the gradient of the guard crossing's continuous time [control steps], z_early /
+    z_late (n_out,) the coordinates of the images with the impact forced at M - 1 / M + 1."""
+    return J_fixed + np.outer(0.5 * (np.asarray(z_late) - np.asarray(z_early)), dtau)
+
+
 def stride_spectrum(J_left: np.ndarray, J_right: np.ndarray, k: int = 6) -> dict:
     """Eigenvalues of the stride map J_right @ J_left: spectral_radius, and the k largest in modulus as
     [re, im] pairs."""
@@ -234,4 +235,4 @@ def stride_spectrum(J_left: np.ndarray, J_right: np.ndarray, k: int = 6) -> dict
             "all": lam}
 
 
-__all__ = ["Chart", "align", "perturbations", "default_eps", "jacobian", "stride_spectrum", "N_CTRL"]
+__all__ = ["Chart", "align", "perturbations", "default_eps", "jacobian", "timing_jacobian", "stride_spectrum", "N_CTRL"]
