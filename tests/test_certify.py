@@ -303,28 +303,69 @@ def test_certify_closed_loop_and_off_grid_mjx(tmp_path):
     assert c["closed_loop"]["walked"] == 1  # kept from the first call
 
 
-STABILITY_XFAIL = ("the touch-down section is not yet reliable: on (0.5, 0) MuJoCo C gives spectral radius 10 with a "
-                   "one-step restart residual of 0.2 (the restart from the interpolated touch-down state does not "
-                   "reproduce the recorded next step start); see the report of branch issue20b")
+#: |spectral radius from the stride map - per-stride decay rate of random perturbations over 6 strides|
+DECAY_TOLERANCE = 0.15
+#: |MJX - MuJoCo C| spectral radius (float32 physics and another contact solver against float64)
+MJX_TOLERANCE = 0.05
+CONTROLLER_BLEND = ("needs WalkingController.desired_outputs to clip its blend phase with gaitlib.library.clip_phase "
+                    "(jnp.clip's tangent at tau = 0 makes the control at an impact step depend on XLA's rounding: "
+                    "MuJoCo C (0.5, 0) right-step restart residual 0.011 without, 1.5e-5 with; report of issue20s)")
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=STABILITY_XFAIL, strict=False)
+@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
+def test_restart_from_a_section_state_reproduces_the_next_one(tmp_path):
+    """MuJoCo C, (0.5, 0): the closed loop restarted (unforced) from a recorded left / right section state
+    reaches the recorded next section state: same control step, state and controller memory within float32
+    recording (the section is on the control grid and carries the controller's memory)."""
+    from hzd_jax.lab.certify import SECTION_STEPS, Runner, closed_loop, sections_of
+    from hzd_jax.lab.poincare import Chart
+
+    p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
+    r = Runner(str(p), "mujoco")
+    cmd = np.array([0.5, 0.0])
+    cl = closed_loop(r, [(0, 0)], cmd[None], [r.spec.initial_state(cmd)], 4.0)
+    secs = sections_of(cl)[0]
+    assert all(s["event"] for s in secs) and all(s["k"] - SECTION_STEPS > 0 for s in secs)
+    params, starts = [], []
+    for i, side in enumerate(("left", "right")):
+        c = secs[i]["c"]
+        params.append(r.params(cmd, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
+                               n_start=SECTION_STEPS, n_cap=1))
+        starts.append((secs[i]["q"], secs[i]["qd"]))
+    cols, ex = r.run(0.5, starts, params, [cmd, cmd])
+    for i, side in enumerate(("left", "right")):
+        z = secs[i + 1]
+        assert ex["cap_k"][i, 0] == z["k"] - secs[i]["k"]  # the next impact at the same control step
+        ch = Chart.at(r.m, "right" if side == "left" else "left", z["q"], z["qd"], z["c"])
+        a, _ = ch.coords(ex["cap_x"][i, 0, :23], ex["cap_x"][i, 0, 23:], ex["cap_c"][i, 0])
+        assert np.linalg.norm(a) < 1e-3, (side, np.linalg.norm(a))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
-    """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit."""
+    """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit, and a
+    perturbation of a plain closed loop decays at the rate the spectral radius says (the oracle)."""
     from hzd_jax.gaitlib.record import load_library_arrays
-    from hzd_jax.lab.certify import certify
+    from hzd_jax.lab.certify import Runner, certify, closed_loop, perturbation_decay, sections_of
 
     p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
     certify(p, only=("closed_loop", "stability"), seconds=4.0, chunk=256)
     arrays, meta = load_library_arrays(p)
-    assert meta["certificates"]["stability"]["rollouts"] == 2 * (2 * 33 + 1)
-    assert arrays["cert_restart_residual"][0, 0] < 0.05 and arrays["cert_poincare_leak"][0, 0] < 0.05
-    assert 0.0 < arrays["cert_spectral_radius"][0, 0] < 1.0
+    assert meta["certificates"]["stability"]["rollouts"] == 2 * (1 + 1 + 2 * 36 + 2)
+    assert arrays["cert_restart_residual"][0, 0] < 1e-3 and arrays["cert_poincare_leak"][0, 0] < 0.05
+    rho = arrays["cert_spectral_radius"][0, 0]
+    assert 0.0 < rho < 1.0
+    r = Runner(str(p), "mjx", chunk=256, n_caps=13)
+    cmd = np.array([0.5, 0.0])
+    cl = closed_loop(Runner(str(p), "mjx", chunk=256), [(0, 0)], cmd[None], [r.spec.initial_state(cmd)], 4.0)
+    d = perturbation_decay(r, sections_of(cl)[0][0], cmd, scale=0.02, n_dirs=4)
+    assert d["ok"] and abs(d["rate"] - rho) < DECAY_TOLERANCE, (d["rate"], rho)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=STABILITY_XFAIL, strict=False)
+@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
     """The stride map's spectral radius of one gait from MJX against MuJoCo C (independent physics code)."""
     from hzd_jax.lab.certify import certify
@@ -332,4 +373,5 @@ def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
     p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
     r = certify(p, only=("closed_loop", "stability"), seconds=4.0, check_mujoco=1, chunk=256)
     (chk,) = r["certificates"]["stability"]["mujoco_check"]
-    assert chk["mujoco"] is not None and abs(chk["mujoco"] - chk["mjx"]) < 0.05 + 0.1 * chk["mujoco"]
+    assert chk["mujoco"] is not None and chk["mujoco"] < 1.0
+    assert abs(chk["mujoco"] - chk["mjx"]) < MJX_TOLERANCE
