@@ -191,7 +191,7 @@ def register(subparsers) -> None:
                    help="recompute the spectral radius of K gaits with MuJoCo C (one by one, slow: minutes per gait)")
     a.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx", help="rollout engine (mujoco: one by one)")
     a.add_argument("--chunk", type=int, default=4096, help="MJX robots per batched call")
-    a.add_argument("--eps", type=float, default=1e-3, help="finite-difference step of the Poincare map (positions; "
+    a.add_argument("--eps", type=float, default=1e-2, help="finite-difference step of the Poincare map (positions; "
                    "velocities 5x)")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_certify)

@@ -52,6 +52,10 @@ ONE_STEP_SECONDS = 0.5
 #: The Poincaré section: this many control steps after the controller's impact (the impact transient over,
 #: the new stance foot flat, the old one lifted; hzd_jax.lab.poincare).
 SECTION_STEPS = 40
+#: Finite-difference step of the stride map (positions [m, rad]; velocities 5x): above the closed loop's jitter
+#: (a float32-rounding change of a section state moves the next one by ~5e-3 through the touch-down; at 1e-3
+#: the Jacobian was noise: MuJoCo C spectral radius 0.99 against MJX 1.08, top eigenvector not reproduced).
+EPS = 1e-2
 
 
 class CertifyError(ValueError):
@@ -323,7 +327,7 @@ def closed_loop(runner: Runner, cells, commands, starts, seconds: float) -> dict
             "columns": cols, "n_cap": n_cap, **ex}
 
 
-def stability(runner: Runner, orbits: list, eps_scale: float = 1e-3, dims: int | None = None) -> list[dict]:
+def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int | None = None) -> list[dict]:
     """The stride map's spectrum at each orbit of `orbits`: a list of (sections, command), sections the
     closed loop's section states of one gait (`sections_of`: a left-stance one, the next right-stance one,
     the next left-stance one). Per step (left, right): an unforced restart (the restart residual), the
@@ -333,6 +337,7 @@ def stability(runner: Runner, orbits: list, eps_scale: float = 1e-3, dims: int |
     first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
     from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum, timing_jacobian
 
+    eps_scale = EPS if eps_scale is None else eps_scale
     m = runner.m
     jobs, starts, params, cmds = [], [], [], []
 
@@ -350,7 +355,7 @@ def stability(runner: Runner, orbits: list, eps_scale: float = 1e-3, dims: int |
             timed = bool(z_next["event"])
             ch = Chart.at(m, side, z["q"], z["qd"], z["c"])
             pts = [(ch.q, ch.qd, ch.c)] + perturbations(ch, default_eps(ch, eps_scale), dims)
-            add(pts[0], cmd, side)  # unforced restart
+            add((z["q"], z["qd"], z["c"]), cmd, side)  # unforced restart from the recorded state itself
             for pt in pts:
                 add(pt, cmd, side, impact_after=M)
             for dm in ((-1, 1) if timed else ()):
@@ -506,7 +511,7 @@ def _select(solved: np.ndarray, n: int | None) -> list[tuple[int, int]]:
 
 
 def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: float = 20.0,
-            off_grid: int = 0, off_grid_seed: int = 0, eps: float = 1e-3, dims: int | None = None,
+            off_grid: int = 0, off_grid_seed: int = 0, eps: float = EPS, dims: int | None = None,
             engine: str = "mjx", chunk: int = 4096, check_mujoco: int = 0,
             progress=None, command: str | None = None) -> dict:
     """(Re)compute the certificates `only` (a subset of STAGES) of the gaits of library (all solved, or
@@ -604,7 +609,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
             "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
             "worst": _cell_speed(cells, rho, vx, vy),
             "eigenvalues": {f"{vx[cells[k][0]]:+.2f},{vy[cells[k][1]]:+.2f}": s["eigenvalues"] for k, s in zip(ok, st)},
-            "guard_events": float(np.mean([s["guard_events"] for s in st])) if st else None}
+            "guard_events": float(np.mean([s["guard_events"] for s in st])) if st else None,
+            "max_aligned_restart_residual": _nanmax([s["forced_restart_residual"] for s in st]) if st else None}
         say(f"stability: {cmeta['stability']['stable']}/{len(cells)} with spectral radius < 1, "
             f"max {cmeta['stability']['max_spectral_radius']}")
         if check_mujoco:
