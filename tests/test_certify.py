@@ -264,7 +264,7 @@ def test_section_controller_matches_summarize(tmp_path):
     """MuJoCo C, one gait, 4 s: the in-run step-averaged velocity error equals hzd_jax.sim.metrics.summarize's
     on the recorded run, and the section states are recorded at the controller's impacts."""
     from hzd_jax.interface import CONTROL_DT
-    from hzd_jax.lab.certify import Runner, capture_index
+    from hzd_jax.lab.certify import SECTION_STEPS, Runner, capture_index
     from hzd_jax.sim import engine as eng
     from hzd_jax.sim.metrics import summarize
 
@@ -281,9 +281,9 @@ def test_section_controller_matches_summarize(tmp_path):
     ex = {k: np.asarray(v)[-1] for k, v in traj.extra.items()}
     assert s["n_steps_judged"] == int(ex["n_judged"]) > 0
     assert abs(s["velocity_error"] - float(ex["verr_max"])) < 2e-3
-    # the recorded step starts are states at impacts: the controller swapped legs at cap_k
+    # the section states are SECTION_STEPS control steps after the impacts n_cap, n_cap + 1, n_cap + 2
     imp = np.nonzero(np.asarray(traj.impact))[0]
-    assert list(ex["cap_k"]) == [int(imp[n_cap - 1 + i]) for i in range(3)]
+    assert list(ex["cap_k"]) == [int(imp[n_cap - 1 + i]) + SECTION_STEPS for i in range(3)]
 
 
 @pytest.mark.slow
