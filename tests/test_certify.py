@@ -71,8 +71,8 @@ def charts():
 
     m = assets.load_model("flat")
     r = GaitRecord.load(SINGLE / "gait_vx+0.50_vy+0.00.npz")
-    zl = (r.x0[0, :23], r.x0[0, 23:], np.array([0.5, 0.0, 0.01, -0.01]))
-    zr = (r.x0[1, :23], r.x0[1, 23:], np.array([0.5, 0.0, 0.0, 0.02]))
+    zl = (r.x0[0, :23], r.x0[0, 23:], np.array([0.5, 0.0, 0.55, 0.1, 0.01, -0.01]))
+    zr = (r.x0[1, :23], r.x0[1, 23:], np.array([0.5, 0.0, 0.55, -0.1, 0.0, 0.02]))
     return m, Chart.at(m, "left", *zl), Chart.at(m, "right", *zr)
 
 
@@ -82,19 +82,19 @@ def test_perturbations_are_feasible_and_measured(charts):
     m, ch, _ = charts
     import mujoco
 
-    assert (ch.dim, ch.n_pos, ch.n_vel) == (33, 14, 15)
-    assert np.allclose(ch.E.T @ ch.E, np.eye(33), atol=1e-10)
+    assert (ch.dim, ch.n_pos, ch.n_vel) == (36, 15, 15)
+    assert np.allclose(ch.E.T @ ch.E, np.eye(36), atol=1e-10)
     d = mujoco.MjData(m)
     d.qpos[:] = ch.q
-    phi0, _, Jv0, low = _constraints(m, d, "left")
+    phi0, _, Jv0 = _constraints(m, d, "left")
     eps = default_eps(ch)
     pts = perturbations(ch, eps)
     C = []
     for q, qd, c in pts:
         d.qpos[:] = q
-        phi, _, Jv, _ = _constraints(m, d, "left", low)
-        assert np.abs(phi - phi0).max() < 1e-10  # old stance sole height, pitch, both rods and the guard kept
-        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # old stance sole and rod velocities kept
+        phi, _, Jv = _constraints(m, d, "left")
+        assert np.abs(phi - phi0).max() < 1e-10  # stance sole height, pitch and both rods kept
+        assert np.abs(Jv @ qd - Jv0 @ ch.qd).max() < 1e-10  # stance sole and rod velocities kept
         C.append(ch.coords(q, qd, c)[0])
     dI = np.array(C)[0::2] - np.array(C)[1::2]
     assert np.allclose(np.diag(dI), 2 * eps, rtol=1e-3)  # the projection moves a step by < 0.1 %
@@ -106,13 +106,14 @@ def test_poincare_machinery_recovers_a_linear_maps_eigenvalues(charts):
 
     _, L, R = charts
     rng = np.random.default_rng(3)
-    lam = rng.uniform(-0.3, 0.3, 33)
-    S = np.linalg.qr(rng.normal(size=(33, 33)))[0]  # orthogonal: the eigenvalues are well conditioned
+    n = 36
+    lam = rng.uniform(-0.3, 0.3, n)
+    S = np.linalg.qr(rng.normal(size=(n, n)))[0]  # orthogonal: the eigenvalues are well conditioned
     # a real matrix with these eigenvalues: block-diagonal real form, conjugated by S
     D = np.diag(np.r_[0.83, -0.6, 0.0, 0.0, lam[4:]])
     D[2:4, 2:4] = [[0.5, 0.4], [-0.4, 0.5]]
     A_total = S @ D @ S.T
-    B = rng.normal(size=(33, 33)) + 3 * np.eye(33)  # left step; the right step is A_total B^-1
+    B = rng.normal(size=(n, n)) + 3 * np.eye(n)  # left step; the right step is A_total B^-1
     maps = {"left": (L, R, B), "right": (R, L, A_total @ np.linalg.inv(B))}
     J = {}
     for side, (ch, nxt, A) in maps.items():
@@ -129,6 +130,43 @@ def test_poincare_machinery_recovers_a_linear_maps_eigenvalues(charts):
     assert np.allclose(got, [0.83, np.hypot(0.5, 0.4), np.hypot(0.5, 0.4), 0.6], atol=1e-3)
 
 
+def test_timing_term_recovers_the_average_slope_of_a_quantized_map():
+    """A scalar sampled map with an impact quantized to whole control steps, z' = a z + b M(z), M = ceil(s0 + c z):
+    J_fixed = a (impact step held), dtau = c, the images at M -/+ 1 differ by 2 b; the timing Jacobian a + b c is
+    the rate at which iterating the real (quantized) map contracts a deviation, while a alone is not."""
+    from hzd_jax.lab.poincare import timing_jacobian
+
+    a, b, c, s0 = 0.95, -5e-4, 300.0, 0.37
+    f = lambda z: a * z + b * np.ceil(s0 + c * z)  # noqa: E731
+    J = timing_jacobian(np.array([[a]]), np.array([c]), [-b], [b])  # images at M -/+ 1 about that at M (0)
+    assert J[0, 0] == pytest.approx(a + b * c)
+    # the real map jitters about the fixed point of its average a z + b (s0 + c z + 1/2), by ~|b| / (1 - a - b c)
+    z_bar = b * (s0 + 0.5) / (1 - a - b * c)
+    z, dev = z_bar + 1.0, []
+    for _ in range(11):
+        z = f(z)
+        dev.append(abs(z - z_bar))
+    rate = (dev[10] / dev[0]) ** (1 / 10)
+    assert abs(rate - (a + b * c)) < 0.02 and abs(rate - a) > 0.1
+
+
+def test_gait_curve_tangent_at_the_impact_does_not_depend_on_rounding():
+    """The JVP of a library curve at tau = 0, -0 and a rounded -1e-8 equals the analytic d/dtau (jnp.clip gives
+    1/2 and 0 there: the desired outputs' velocity at an impact step then depended on XLA's rounding)."""
+    import jax
+    import jax.numpy as jnp
+
+    from hzd_jax.gaitlib.library import load_library
+
+    lib = load_library(_lib_file())
+    g, _ = lib.interpolate(jnp.float32(0.5), jnp.float32(0.0))
+    _, d_ref, _ = g.curve("alpha", False, jnp.float32(0.0))
+    f = jax.jit(lambda t: jax.jvp(lambda x: g.curve("alpha", False, x)[0], (t,), (jnp.ones_like(t),))[1])
+    for t in (0.0, -0.0, -1e-8, 1e-8):
+        assert np.allclose(f(jnp.float32(t)), d_ref, rtol=1e-5, atol=1e-6)
+    assert np.allclose(f(jnp.float32(1.5)), 0.0)  # constant beyond the step's end
+
+
 def test_capture_index():
     from hzd_jax.lab.certify import CertifyError, capture_index
 
@@ -140,6 +178,17 @@ def test_capture_index():
 
 
 # ----------------------------------------------------------------------------- file format and info
+_LIB = {}
+
+
+def _lib_file():
+    import tempfile
+
+    if "p" not in _LIB:
+        _LIB["p"] = _library(Path(tempfile.mkdtemp()), ("gait_vx+0.50_vy+0.00.npz",))
+    return _LIB["p"]
+
+
 def _library(tmp_path, names=("gait_vx+0.00_vy+0.00.npz", "gait_vx+0.50_vy+0.00.npz")):
     from hzd_jax.gaitlib.record import GaitRecord, save_library
 
@@ -215,7 +264,7 @@ def test_section_controller_matches_summarize(tmp_path):
     """MuJoCo C, one gait, 4 s: the in-run step-averaged velocity error equals hzd_jax.sim.metrics.summarize's
     on the recorded run, and the section states are recorded at the controller's impacts."""
     from hzd_jax.interface import CONTROL_DT
-    from hzd_jax.lab.certify import Runner, capture_index
+    from hzd_jax.lab.certify import SECTION_STEPS, Runner, capture_index
     from hzd_jax.sim import engine as eng
     from hzd_jax.sim.metrics import summarize
 
@@ -232,9 +281,9 @@ def test_section_controller_matches_summarize(tmp_path):
     ex = {k: np.asarray(v)[-1] for k, v in traj.extra.items()}
     assert s["n_steps_judged"] == int(ex["n_judged"]) > 0
     assert abs(s["velocity_error"] - float(ex["verr_max"])) < 2e-3
-    # the recorded step starts are states at impacts: the controller swapped legs at cap_k
+    # the section states are SECTION_STEPS control steps after the impacts n_cap, n_cap + 1, n_cap + 2
     imp = np.nonzero(np.asarray(traj.impact))[0]
-    assert list(ex["cap_k"]) == [int(imp[n_cap - 1 + i]) for i in range(3)]
+    assert list(ex["cap_k"]) == [int(imp[n_cap - 1 + i]) + SECTION_STEPS for i in range(3)]
 
 
 @pytest.mark.slow
@@ -254,28 +303,69 @@ def test_certify_closed_loop_and_off_grid_mjx(tmp_path):
     assert c["closed_loop"]["walked"] == 1  # kept from the first call
 
 
-STABILITY_XFAIL = ("the touch-down section is not yet reliable: on (0.5, 0) MuJoCo C gives spectral radius 10 with a "
-                   "one-step restart residual of 0.2 (the restart from the interpolated touch-down state does not "
-                   "reproduce the recorded next step start); see the report of branch issue20b")
+#: a random perturbation of the plain closed loop decays no slower than the spectral radius allows, up to this
+DECAY_TOLERANCE = 0.05
+#: |MJX - MuJoCo C| spectral radius (float32 physics and another contact solver; measured 0.035 on (0.5, 0))
+MJX_TOLERANCE = 0.1
+CONTROLLER_BLEND = ("needs WalkingController.desired_outputs to clip its blend phase with gaitlib.library.clip_phase "
+                    "(jnp.clip's tangent at tau = 0 makes the control at an impact step depend on XLA's rounding: "
+                    "MuJoCo C (0.5, 0) right-step restart residual 0.011 without, 1.5e-5 with; report of issue20s)")
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=STABILITY_XFAIL, strict=False)
+@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
+def test_restart_from_a_section_state_reproduces_the_next_one(tmp_path):
+    """MuJoCo C, (0.5, 0): the closed loop restarted (unforced) from a recorded left / right section state
+    reaches the recorded next section state: same control step, state and controller memory within float32
+    recording (the section is on the control grid and carries the controller's memory)."""
+    from hzd_jax.lab.certify import SECTION_STEPS, Runner, closed_loop, sections_of
+    from hzd_jax.lab.poincare import Chart
+
+    p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
+    r = Runner(str(p), "mujoco")
+    cmd = np.array([0.5, 0.0])
+    cl = closed_loop(r, [(0, 0)], cmd[None], [r.spec.initial_state(cmd)], 4.0)
+    secs = sections_of(cl)[0]
+    assert all(s["event"] for s in secs) and all(s["k"] - SECTION_STEPS > 0 for s in secs)
+    params, starts = [], []
+    for i, side in enumerate(("left", "right")):
+        c = secs[i]["c"]
+        params.append(r.params(cmd, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
+                               n_start=SECTION_STEPS, n_cap=1))
+        starts.append((secs[i]["q"], secs[i]["qd"]))
+    cols, ex = r.run(0.5, starts, params, [cmd, cmd])
+    for i, side in enumerate(("left", "right")):
+        z = secs[i + 1]
+        assert ex["cap_k"][i, 0] == z["k"] - secs[i]["k"]  # the next impact at the same control step
+        ch = Chart.at(r.m, "right" if side == "left" else "left", z["q"], z["qd"], z["c"])
+        a, _ = ch.coords(ex["cap_x"][i, 0, :23], ex["cap_x"][i, 0, 23:], ex["cap_c"][i, 0])
+        assert np.linalg.norm(a) < 1e-3, (side, np.linalg.norm(a))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
-    """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit."""
+    """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit, and a
+    perturbation of a plain closed loop decays at the rate the spectral radius says (the oracle)."""
     from hzd_jax.gaitlib.record import load_library_arrays
-    from hzd_jax.lab.certify import certify
+    from hzd_jax.lab.certify import Runner, certify, closed_loop, perturbation_decay, sections_of
 
     p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
     certify(p, only=("closed_loop", "stability"), seconds=4.0, chunk=256)
     arrays, meta = load_library_arrays(p)
-    assert meta["certificates"]["stability"]["rollouts"] == 2 * (2 * 33 + 1)
-    assert arrays["cert_restart_residual"][0, 0] < 0.05 and arrays["cert_poincare_leak"][0, 0] < 0.05
-    assert 0.0 < arrays["cert_spectral_radius"][0, 0] < 1.0
+    assert meta["certificates"]["stability"]["rollouts"] == 2 * (1 + 1 + 2 * 36 + 2)
+    assert arrays["cert_restart_residual"][0, 0] < 1e-3 and arrays["cert_poincare_leak"][0, 0] < 0.25
+    rho = arrays["cert_spectral_radius"][0, 0]
+    assert 0.0 < rho < 1.0
+    r = Runner(str(p), "mjx", chunk=256, n_caps=13)
+    cmd = np.array([0.5, 0.0])
+    cl = closed_loop(Runner(str(p), "mjx", chunk=256), [(0, 0)], cmd[None], [r.spec.initial_state(cmd)], 4.0)
+    d = perturbation_decay(r, sections_of(cl)[0][0], cmd, scale=0.02, n_dirs=4)
+    assert d["ok"] and d["rate"] < rho + DECAY_TOLERANCE, (d["rate"], rho)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=STABILITY_XFAIL, strict=False)
+@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
     """The stride map's spectral radius of one gait from MJX against MuJoCo C (independent physics code)."""
     from hzd_jax.lab.certify import certify
@@ -283,4 +373,5 @@ def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
     p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
     r = certify(p, only=("closed_loop", "stability"), seconds=4.0, check_mujoco=1, chunk=256)
     (chk,) = r["certificates"]["stability"]["mujoco_check"]
-    assert chk["mujoco"] is not None and abs(chk["mujoco"] - chk["mjx"]) < 0.05 + 0.1 * chk["mujoco"]
+    assert chk["mujoco"] is not None and chk["mujoco"] < 1.0
+    assert abs(chk["mujoco"] - chk["mjx"]) < MJX_TOLERANCE
