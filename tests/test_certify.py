@@ -307,13 +307,8 @@ def test_certify_closed_loop_and_off_grid_mjx(tmp_path):
 DECAY_TOLERANCE = 0.05
 #: |MJX - MuJoCo C| spectral radius (float32 physics and another contact solver; measured 0.035 on (0.5, 0))
 MJX_TOLERANCE = 0.1
-CONTROLLER_BLEND = ("needs WalkingController.desired_outputs to clip its blend phase with gaitlib.library.clip_phase "
-                    "(jnp.clip's tangent at tau = 0 makes the control at an impact step depend on XLA's rounding: "
-                    "MuJoCo C (0.5, 0) right-step restart residual 0.011 without, 1.5e-5 with; report of issue20s)")
-
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_restart_from_a_section_state_reproduces_the_next_one(tmp_path):
     """MuJoCo C, (0.5, 0): the closed loop restarted (unforced) from a recorded left / right section state
     reaches the recorded next section state: same control step, state and controller memory within float32
@@ -343,7 +338,6 @@ def test_restart_from_a_section_state_reproduces_the_next_one(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
     """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit, and a
     perturbation of a plain closed loop decays at the rate the spectral radius says (the oracle)."""
@@ -365,7 +359,6 @@ def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=CONTROLLER_BLEND, strict=False)
 def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
     """The stride map's spectral radius of one gait from MJX against MuJoCo C (independent physics code)."""
     from hzd_jax.lab.certify import certify

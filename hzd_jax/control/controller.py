@@ -88,6 +88,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..gaitlib.library import clip_phase
 from ..interface import CONTROL_DT, Obs
 from ..model import mirror, spec
 from . import inverse_dynamics as idyn
@@ -367,7 +368,7 @@ class WalkingController:
 
         def yd_of(t):
             a, _, _ = gait.curve("alpha", stance_right, t)
-            tc = jnp.clip(t, 0.0, 1.0)
+            tc = clip_phase(t)  # tangent 1 at tau = 0 (jnp.clip's depends on how XLA rounds tau there)
             s = 1.0 - (1.0 - tc) ** 4
             return foot_placement(a, s * delta)
 
