@@ -115,6 +115,13 @@ COMMAND_FF = (1.0, 0.0)
 # foot motor through the foot-pitch row and the foot lands tilted; with 0.0 all eight scenarios walk with the
 # paper's gains (docs/results.md, "Walking").
 PD_COUPLING = 0.0
+#: Reduced-model foot placement (Params.fp_model; ours, not the paper's): off by default (blend weight 0).
+FP_MODEL = (0.0, 0.0)
+FP_MODEL_GAIN = (1.0, 1.0)
+#: Largest inward shift of the swing foot from the gait's own placement [m] (no leg crossing); 1.0 never binds
+#: while fp_limit <= 1.0.
+FP_INWARD_LIMIT = 1.0
+G = 9.81
 
 
 def _pytree(cls):
@@ -134,6 +141,7 @@ def _pytree(cls):
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
                  **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
                                             "command_rate", "command_ff")}}
+ELEMENT_NAMES.update({f: ("x", "y") for f in ("fp_model", "fp_model_gain")})
 
 
 @_pytree
@@ -169,6 +177,13 @@ class Params:
     foot_moment_cap: () c in (0, 1]: the stance foot motor torque is bounded by the fraction c of the
         foot-moment limit of eq. 4, |tau| <= c (l/2) lambda_z, with lambda_z the feedforward's normal
         force (1.0: eq. 4 as printed); 0.0: off
+    fp_model: (2,) w in [0, 1] per axis: foot-placement offset Delta = (1 - w) Delta_paper + w Delta_LIP
+        (reduced_model_offset); 0 (default): the paper's regulator alone
+    fp_model_gain: (2,) k: fraction of the predicted end-of-next-step velocity error that Delta_LIP removes
+        (1: deadbeat, 0: keeps the error)
+    fp_model_height: () LIP height z0 [m]; 0 (default): the measured pelvis height above the stance sole
+    fp_inward_limit: () largest shift of the swing foot toward the stance foot [m] (no leg crossing), applied
+        after fp_limit; default 1.0 (never binds)
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -190,6 +205,10 @@ class Params:
     foot_moment_cap: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
     command_rate: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "m/s^2"})
     command_ff: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "-"})
+    fp_model: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    fp_model_gain: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "-"})
+    fp_model_height: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m"})
+    fp_inward_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -199,7 +218,9 @@ class Params:
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
-                   command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF))
+                   command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF),
+                   fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
+                   fp_inward_limit=a(FP_INWARD_LIMIT))
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -378,8 +399,16 @@ class WalkingController:
         vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
 
         # ---- 3-4. foot placement and outputs
-        delta = jnp.clip(params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last),
-                         -params.fp_limit, params.fp_limit)
+        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last)
+        z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
+        delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
+                                         params.fp_model_gain)
+        w = params.fp_model
+        delta = jnp.where(w > 0.0, (1.0 - w) * delta_paper + w * delta_lip, delta_paper)
+        delta = jnp.clip(delta, -params.fp_limit, params.fp_limit)
+        # no leg crossing: the swing foot (at -y for a left stance) moves inward by at most fp_inward_limit
+        side = jnp.where(stance_right, 1.0, -1.0).astype(dtype)
+        delta = delta.at[1].set(side * jnp.maximum(side * delta[1], -params.fp_inward_limit))
         yd, dyd_dtau = self.desired_outputs(gait, stance_right, tau, delta)
         y = kin.y - yd
         dy = kin.Jy @ qvel - dyd_dtau / T
@@ -468,5 +497,29 @@ def foot_placement(yd, delta):
     return yd.at[4].set(L2).at[5].set(lp2).at[6].set(lr2)
 
 
+def lip_predict(x, v, t, omega):
+    """Closed-form state (x(t), v(t)) of the linear inverted pendulum x'' = omega^2 x from (x, v) [m, m/s]."""
+    c, s = jnp.cosh(omega * t), jnp.sinh(omega * t)
+    return x * c + v * s / omega, x * omega * s + v * c
+
+
+def reduced_model_offset(dx, dv, dv_cmd, t_left, step_time, z0, gain):
+    """Foot-placement correction Delta_LIP (2,) [m] relative to the gait's own placement (Params.fp_model).
+
+    Linear inverted pendulum of height z0 about the stance foot (omega^2 = g / z0), applied to the deviations
+    from the gait: dx = p^a - p*(tau), dv = v^a - v*(tau) (pelvis relative to the stance sole, stance-sole yaw
+    frame), dv_cmd = v^d - v_bar_{k-1} (the commanded change of the step velocity). The deviation at touch-down,
+    t_left = T (1 - tau) from now, is predicted in closed form (lip_predict); moving the next foot by Delta
+    relative to the pelvis changes the next step's initial LIP position by -Delta, so its end velocity deviates
+    by dv_T cosh(omega T) - Delta omega sinh(omega T). Delta sets that to dv_T + gain (dv_cmd - dv_T): gain 1
+    is deadbeat (the end of the next step at the command), gain 0 keeps the error. Zero without a deviation
+    and with v^d = v_bar_{k-1}, so the nominal gait is unchanged."""
+    omega = jnp.sqrt(G / jnp.maximum(z0, 0.1))
+    _, dv_T = lip_predict(dx, dv, jnp.maximum(t_left, 0.0), omega)
+    c, s = jnp.cosh(omega * step_time), jnp.sinh(omega * step_time)
+    return (dv_T * (c - 1.0 + gain) - gain * dv_cmd) / (omega * s)
+
+
 __all__ = ["WalkingController", "Params", "PRESETS", "PRESET_SOURCES", "ELEMENT_NAMES", "Obs", "CtrlState", "Info", "foot_placement",
+           "reduced_model_offset", "lip_predict",
            "PAPER_KP", "PAPER_KD", "CONTROL_DT"]
