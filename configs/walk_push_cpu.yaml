@@ -1,5 +1,5 @@
 # Push recovery on a CPU (issue 25's push target): a 150 N or 200 N push on the pelvis for 0.1 s (15, 20 N s),
-# 8 horizontal directions x 3 step phases, at 2 speeds, on level ground = 2 x 48 rollouts of 8 s (~8 min on 2
+# 8 horizontal directions x 3 step phases, at 2 speeds, on level ground = 96 rollouts of 8 s (~7 min on 2
 # cores). Compare foot-placement options on the same pushes with --params and `hzd compare`.
 #   hzd sweep configs/walk_push_cpu.yaml --out runs/walk_push_cpu --resume && hzd report runs/walk_push_cpu
 name: walk_push_cpu
@@ -20,5 +20,4 @@ grid:
   command.vy: [0.0]                                        # m/s
   push.direction: [0, 45, 90, 135, 180, 225, 270, 315]     # deg, world frame (0 = +x, forward)
   push.phase: [0.1, 0.5, 0.85]                             # step phase at which the push starts
-factors:
   push.force: [150, 200]                                   # N

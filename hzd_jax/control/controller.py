@@ -38,6 +38,12 @@ One control step:
     say how Delta enters at the start of a step; the offset is blended in with
     s(tau) = 1 - (1 - tau)^4 (a Bezier [0, 1, 1, 1, 1], as in the authors' released
     code) so that y^d is continuous through the impact; `fp_limit` bounds |Delta|.
+    Reduced-model correction (ours, not the paper's; Params.fp_model w, 0 = off by default): per axis
+    Delta = (1 - w) Delta_paper + w Delta_LIP, Delta_LIP = reduced_model_offset, the foot offset relative to the
+    gait's own placement after which the linear inverted pendulum's velocity deviation from the gait at the end
+    of the next step is dv_T + gain (v^d - v_bar_{k-1} - dv_T), dv_T the deviation predicted at touch-down
+    (gain 1: deadbeat; zero without a deviation, so the nominal gait is unchanged); then |Delta| <= fp_limit and the swing foot
+    moves inward by at most fp_inward_limit (no leg crossing).
  4. Outputs: y = y^a(q) - y^d(tau), dy = Jy qd - dy^d/dtau / T.
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
