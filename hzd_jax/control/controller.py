@@ -38,6 +38,12 @@ One control step:
     say how Delta enters at the start of a step; the offset is blended in with
     s(tau) = 1 - (1 - tau)^4 (a Bezier [0, 1, 1, 1, 1], as in the authors' released
     code) so that y^d is continuous through the impact; `fp_limit` bounds |Delta|.
+    Reduced-model correction (ours, not the paper's; Params.fp_model w, 0 = off by default): per axis
+    Delta = (1 - w) Delta_paper + w Delta_LIP, Delta_LIP = reduced_model_offset, the foot offset relative to the
+    gait's own placement after which the linear inverted pendulum's velocity deviation from the gait at the end
+    of the next step is dv_T + gain (v^d - v_bar_{k-1} - dv_T), dv_T the deviation predicted at touch-down
+    (gain 1: deadbeat; zero without a deviation, so the nominal gait is unchanged); then |Delta| <= fp_limit and the swing foot
+    moves inward by at most fp_inward_limit (no leg crossing).
  4. Outputs: y = y^a(q) - y^d(tau), dy = Jy qd - dy^d/dtau / T.
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
@@ -133,6 +139,13 @@ PD_COUPLING = 0.0
 #: Phase window in which the torque-scale estimate (Params.ff_adapt_gain) learns: mid-stance only, away from the
 # impact's transient PD and the push-off.
 ADAPT_TAU = (0.25, 0.85)
+#: Reduced-model foot placement (Params.fp_model; ours, not the paper's): off by default (blend weight 0).
+FP_MODEL = (0.0, 0.0)
+FP_MODEL_GAIN = (1.0, 1.0)
+#: Largest inward shift of the swing foot from the gait's own placement [m] (no leg crossing); 1.0 never binds
+#: while fp_limit <= 1.0.
+FP_INWARD_LIMIT = 1.0
+G = 9.81
 
 
 def _pytree(cls):
@@ -152,6 +165,7 @@ def _pytree(cls):
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
                  **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
                                             "command_rate", "command_ff")}}
+ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")}})
 
 
 @_pytree
@@ -191,6 +205,13 @@ class Params:
     ff_adapt_leak: () pull of theta back to 1 [1/s]; ff_adapt_min, ff_adapt_max: () bounds of theta [-]
     out_ki: (9,) integral gains on the outputs y [N m per output unit s] (joint side, like kp); all 0: off
     out_int_leak: () leak of the output integral [1/s]; out_int_limit: () bound on |out_ki I| per output [N m]
+    fp_model: (2,) w in [0, 1] per axis: foot-placement offset Delta = (1 - w) Delta_paper + w Delta_LIP
+        (reduced_model_offset); 0 (default): the paper's regulator alone
+    fp_model_gain: (2,) k: fraction of the predicted end-of-next-step velocity error that Delta_LIP removes
+        (1: deadbeat, 0: keeps the error)
+    fp_model_height: () LIP height z0 [m]; 0 (default): the measured pelvis height above the stance sole
+    fp_inward_limit: () largest shift of the swing foot toward the stance foot [m] (no leg crossing), applied
+        after fp_limit; default 1.0 (never binds)
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -219,6 +240,10 @@ class Params:
     out_ki: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit s"})
     out_int_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
     out_int_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1000), "unit": "N m"})
+    fp_model: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    fp_model_gain: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "-"})
+    fp_model_height: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m"})
+    fp_inward_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -230,10 +255,9 @@ class Params:
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
                    command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF),
                    ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
-                   out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0))
-
-
-ELEMENT_NAMES["out_ki"] = spec.OUTPUT_NAMES
+                   out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
+                   fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
+                   fp_inward_limit=a(FP_INWARD_LIMIT))
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -422,8 +446,16 @@ class WalkingController:
         vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
 
         # ---- 3-4. foot placement and outputs
-        delta = jnp.clip(params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last),
-                         -params.fp_limit, params.fp_limit)
+        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last)
+        z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
+        delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
+                                         params.fp_model_gain)
+        w = params.fp_model
+        delta = jnp.where(w > 0.0, (1.0 - w) * delta_paper + w * delta_lip, delta_paper)
+        delta = jnp.clip(delta, -params.fp_limit, params.fp_limit)
+        # no leg crossing: the swing foot (at -y for a left stance) moves inward by at most fp_inward_limit
+        side = jnp.where(stance_right, 1.0, -1.0).astype(dtype)
+        delta = delta.at[1].set(side * jnp.maximum(side * delta[1], -params.fp_inward_limit))
         yd, dyd_dtau = self.desired_outputs(gait, stance_right, tau, delta)
         y = kin.y - yd
         dy = kin.Jy @ qvel - dyd_dtau / T
@@ -540,5 +572,29 @@ def foot_placement(yd, delta):
     return yd.at[4].set(L2).at[5].set(lp2).at[6].set(lr2)
 
 
+def lip_predict(x, v, t, omega):
+    """Closed-form state (x(t), v(t)) of the linear inverted pendulum x'' = omega^2 x from (x, v) [m, m/s]."""
+    c, s = jnp.cosh(omega * t), jnp.sinh(omega * t)
+    return x * c + v * s / omega, x * omega * s + v * c
+
+
+def reduced_model_offset(dx, dv, dv_cmd, t_left, step_time, z0, gain):
+    """Foot-placement correction Delta_LIP (2,) [m] relative to the gait's own placement (Params.fp_model).
+
+    Linear inverted pendulum of height z0 about the stance foot (omega^2 = g / z0), applied to the deviations
+    from the gait: dx = p^a - p*(tau), dv = v^a - v*(tau) (pelvis relative to the stance sole, stance-sole yaw
+    frame), dv_cmd = v^d - v_bar_{k-1} (the commanded change of the step velocity). The deviation at touch-down,
+    t_left = T (1 - tau) from now, is predicted in closed form (lip_predict); moving the next foot by Delta
+    relative to the pelvis changes the next step's initial LIP position by -Delta, so its end velocity deviates
+    by dv_T cosh(omega T) - Delta omega sinh(omega T). Delta sets that to dv_T + gain (dv_cmd - dv_T): gain 1
+    is deadbeat (the end of the next step at the command), gain 0 keeps the error. Zero without a deviation
+    and with v^d = v_bar_{k-1}, so the nominal gait is unchanged."""
+    omega = jnp.sqrt(G / jnp.maximum(z0, 0.1))
+    _, dv_T = lip_predict(dx, dv, jnp.maximum(t_left, 0.0), omega)
+    c, s = jnp.cosh(omega * step_time), jnp.sinh(omega * step_time)
+    return (dv_T * (c - 1.0 + gain) - gain * dv_cmd) / (omega * s)
+
+
 __all__ = ["WalkingController", "Params", "PRESETS", "PRESET_SOURCES", "ELEMENT_NAMES", "Obs", "CtrlState", "Info", "foot_placement",
+           "reduced_model_offset", "lip_predict",
            "PAPER_KP", "PAPER_KD", "CONTROL_DT"]
