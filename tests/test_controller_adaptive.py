@@ -150,3 +150,35 @@ def test_estimate_converges_to_the_motor_scale_in_mujoco(walking, mj_model):
         late[scale] = theta[-2000:].mean()  # the last 2 s (1 kHz frames)
     assert abs(late[1.25] / late[1.0] - 0.8) < 0.03, late
     assert late[1.0] > 0.85  # the nominal plant's own bias is small
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["mass 0.8", "motor 1.2"])
+def test_robust_preset_walks_a_plant_that_the_paper_preset_drops(walking, mj_model, plant):
+    """MuJoCo C, flat ground, vx 0, 8 s: a plant 20 % lighter (every body's mass and inertia x 0.8) or with motors
+    20 % stronger falls with the paper's parameters (the mismatch matters: measured at 1.8 s and 2.9 s) and walks
+    with the `robust` preset (its gains and the feedforward's torque-scale estimate)."""
+    import mujoco
+
+    from hzd_jax.control.controller import PRESETS
+    from hzd_jax.lab.config import controller_schema
+    from hzd_jax.lab.controller import apply_overrides
+    from hzd_jax.sim import engine as eng
+
+    m = mj_model.__copy__()
+    ids = eng.scene_ids(m)
+    if plant == "mass 0.8":
+        m.body_mass[ids.robot_bodies] *= 0.8
+        m.body_inertia[ids.robot_bodies] *= 0.8
+    else:
+        m.actuator_gear[:, 0] *= 1.2
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    q0, qd0 = walking.initial_state(np.zeros(2))
+    setup = eng.make_setup(m, ids, 8.0, 1.0)
+    alive = {}
+    for name in ("paper", "robust"):
+        params = apply_overrides(walking.params, controller_schema("walking"), PRESETS[name], name)
+        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()))
+        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+        alive[name] = bool(met.alive)
+    assert alive == {"paper": False, "robust": True}, alive

@@ -78,7 +78,7 @@ def test_config_section_overrides_the_controllers_params(mj_model, tmp_path):
     pfile.write_text(json_.dumps({"params": {"controller.kd[nose]": 1.0}}))
     with pytest.raises(ConfigError, match=r"unknown element 'nose'"):
         walking_params(c, nominal)
-    with pytest.raises(ConfigError, match=r"unknown preset 'fast'; expected one of \['paper', 'robust_cpu'\]"):
+    with pytest.raises(ConfigError, match=r"unknown preset 'fast'; expected one of \['paper', 'robust', 'robust_cpu'\]"):
         walking_params(config.WalkingControllerConfig(preset="fast"), nominal)
 
 

@@ -267,6 +267,9 @@ PRESETS: dict[str, dict[str, object]] = {
     # tuned for robustness (`hzd tune`); provenance in PRESET_SOURCES, measurements in docs/results.md
     "robust_cpu": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
                    "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053},
+    # beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward
+    "robust": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
+               "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053, "controller.ff_adapt_gain": 4.0},
 }
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
@@ -275,6 +278,10 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                    "config": "configs/tune_robust_cpu_stage2.yaml", "code_version": "4d90442 (stage 1), a2ff396 (stage 2)",
                    "iteration": "stage 2, iteration 4 of 8 (best validation)",
                    "results": "docs/results.md#gain-tuning-hzd-tune"},
+    "robust": {"command": "robust_cpu's values plus controller.ff_adapt_gain 4.0 (the mechanism that helped, issue 25)",
+               "config": "configs/walk_envelope_cpu.yaml (compared with hzd compare against paper and robust_cpu)",
+               "code_version": "441256b", "iteration": "-",
+               "results": "docs/results.md#beyond-the-paper-what-each-mechanism-changed"},
 }
 
 
