@@ -135,6 +135,17 @@ def test_other_chunk_sizes_draw_the_same_rollouts(ref, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_fixed_batch_width_gives_identical_tables_whatever_the_chunks(ref, tmp_path):
+    """chunk_size 8 (one chunk) with batch_width 2 runs the calls of the reference (chunks of 2): every column
+    of every row identical, floats included (but the chunk id)."""
+    _, _, t = ref
+    out = tmp_path / "run8w2"
+    s = sweep.run_sweep(_cfg(chunk_size=8, batch_width=2), out, progress=False)
+    assert s["chunks"] == 1
+    _assert_same_rows(t, _table(out), skip=("chunk",))
+
+
+@pytest.mark.slow
 def test_tuner_evaluation_on_ray_equals_this_process():
     """The tuner's evaluation (LabEvaluator, batches of optimizer.chunk_size) on two local Ray workers gives
     the same per-rollout metrics as in this process; a second call reuses the workers' compiled rollouts."""

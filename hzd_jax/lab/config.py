@@ -304,6 +304,9 @@ class SweepConfig(_Strict):
     chunk_size: rollouts per chunk (the unit of the result files and of resume), at most; 'auto': as
         many as fit one batched call (hzd_jax.lab.sweep.plan). A batched call is narrower when the
         device's free memory holds fewer robots; neither changes a rollout's result.
+    batch_width: robots per batched call (None: the longest chunk's length; narrower where the device's
+        memory holds fewer). Float rounding depends on a call's width (~1e-6 relative on a CPU), so two
+        sweeps give identical tables whatever their chunk sizes when they share a batch_width.
     record_hz: rate of the stored trajectories of chosen rollouts [Hz] (divides 1000).
     controller: which controller and its static settings.
     failure: failure thresholds.
@@ -321,6 +324,7 @@ class SweepConfig(_Strict):
     seed: int = Field(0, ge=0)
     duration: float = Field(4.0, gt=0, le=3600)
     chunk_size: Union[int, str] = "auto"
+    batch_width: int | None = Field(None, ge=1, le=1_000_000)
     record_hz: float = Field(50.0, gt=0, le=1000)
     controller: ControllerConfig = Field(default_factory=StandControllerConfig)
     failure: FailureConfig = Field(default_factory=FailureConfig)
@@ -598,8 +602,10 @@ def with_params_file(cfg: SweepConfig, path: str | Path, where: str = "--params"
 
 def resolved(cfg: SweepConfig) -> dict:
     """The config with every default filled in (what is stored next to the results). An empty
-    `factors` is left out, so run directories written before that key existed still resume."""
+    `factors` and an unset `batch_width` are left out, so run directories written before those keys existed
+    still resume."""
     out = json.loads(cfg.model_dump_json())
-    if not out.get("factors"):
-        out.pop("factors", None)
+    for key in ("factors", "batch_width"):  # keys added later: left out when unset
+        if not out.get(key):
+            out.pop(key, None)
     return out

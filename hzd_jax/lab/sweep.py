@@ -617,6 +617,8 @@ class _Runner:
         if not chunks:
             return
         longest = dict(longest or longest_chunks(chunks))
+        if self.cfg.batch_width is not None:  # a fixed call width: the same rounding whatever the chunks
+            longest = {k: int(self.cfg.batch_width) for k in longest}
         t0, c0 = time.perf_counter(), sum(self.compile_seconds().values())
         with ThreadPoolExecutor(1, thread_name_prefix="hzd-prep") as prep, \
                 ThreadPoolExecutor(1, thread_name_prefix="hzd-finish") as done:
