@@ -46,9 +46,9 @@ def _hzd(*args, timeout=900):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def _kill_after(args, delay: float, ready=lambda: True) -> tuple[int, set[int]]:
-    """Start `hzd args`; once ready() holds, kill -9 it after `delay` more seconds (unless it ended
-    first). Returns (exit code, its child processes)."""
+def _kill_after(args, delay: float, ready=lambda: True, stop=lambda: False) -> tuple[int, set[int]]:
+    """Start `hzd args`; once ready() holds, kill -9 it after `delay` more seconds or as soon as stop() holds
+    (unless it ended first). Returns (exit code, its child processes)."""
     p = subprocess.Popen([sys.executable, "-m", "hzd_jax.cli", *map(str, args)], cwd=ROOT, env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     kids: set[int] = set()
@@ -59,7 +59,7 @@ def _kill_after(args, delay: float, ready=lambda: True) -> tuple[int, set[int]]:
             kids |= _children(p.pid)
             time.sleep(0.02)
         t0 = time.monotonic()
-        while time.monotonic() - t0 < delay and p.poll() is None:
+        while time.monotonic() - t0 < delay and p.poll() is None and not stop():
             kids |= _children(p.pid)
             time.sleep(0.02)
         if p.poll() is None:
@@ -94,9 +94,10 @@ def test_sweep_survives_random_kills(tmp_path):
     def n_chunks() -> int:
         return len(list((run / "chunks").glob("chunk_*"))) if (run / "chunks").exists() else 0
 
-    # kills at random moments: during start-up / compile (a random delay), and inside the chunk loop
-    # (once 1-2 more chunks are written, then a random 0-1.5 s; the first of these at once, so at least
-    # one kill lands between chunks for sure)
+    # kills at random moments: during start-up / compile (a random delay, cut short once one more chunk is
+    # written, so that it lands before the run can end however fast the machine), and inside the chunk loop
+    # (once 1-2 more chunks are written, then a random 0-1.5 s, cut short at the fifth chunk; the first of
+    # these at once, so at least one kill lands between chunks for sure)
     kills, chunks_seen = 0, []
     for i in range(6):
         if n_chunks() >= 6:
@@ -104,9 +105,12 @@ def test_sweep_survives_random_kills(tmp_path):
         if i % 2 == 0:
             target = min(n_chunks() + rng.randint(1, 2), 5)
             rc, _ = _kill_after(["sweep", cfg, "--out", run, "--resume", "--no-progress"],
-                                0.0 if i == 0 else rng.uniform(0.0, 1.5), lambda: n_chunks() >= target)
+                                0.0 if i == 0 else rng.uniform(0.0, 1.5), lambda: n_chunks() >= target,
+                                stop=lambda: n_chunks() >= 5)
         else:
-            rc, _ = _kill_after(["sweep", cfg, "--out", run, "--resume", "--no-progress"], rng.uniform(1.0, 20.0))
+            nxt = min(n_chunks() + 1, 5)
+            rc, _ = _kill_after(["sweep", cfg, "--out", run, "--resume", "--no-progress"], rng.uniform(1.0, 20.0),
+                                stop=lambda: n_chunks() >= nxt)
         kills += rc == -9
         chunks_seen.append(n_chunks())
     r = _hzd("sweep", cfg, "--out", run, "--resume", "--no-progress", "--json")
@@ -183,8 +187,12 @@ def test_gaits_build_survives_random_kills(tmp_path):
     rng = random.Random(7)
     bd = tmp_path / "lib.npz.build"
     kills, seen = 0, []
+    n_gaits = lambda: len(list(bd.glob("gait_*.npz")))  # noqa: E731
     for _ in range(10):
-        rc, _ = _kill_after(["gaits", "build", cfg], rng.uniform(0.8, 2.5))
+        # a random moment, cut short once two more gaits are written: at most 20 of the 24 before the last kill,
+        # so each kill lands mid-build however fast the machine
+        nxt = min(n_gaits() + 2, 23)
+        rc, _ = _kill_after(["gaits", "build", cfg], rng.uniform(0.8, 2.5), stop=lambda: n_gaits() >= nxt)
         kills += rc == -9
         seen.append(len(list(bd.glob("gait_*.npz"))))
     r = _hzd("gaits", "build", cfg, "--json")
