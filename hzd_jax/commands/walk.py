@@ -129,7 +129,7 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
     from ..gaitlib.library import default_library_path
     from ..interface import CONTROL_DT
     from ..lab.config import controller_schema
-    from ..lab.controller import apply_overrides, read_params_file
+    from ..lab.controller import apply_overrides, preset_overrides, read_params_file
     from ..lab.sweep import setup_jax
     from ..model import assets
     from ..sim import engine as eng
@@ -155,11 +155,7 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
     spec_ = make_walking_spec(assets.load_model("flat"), path, model_hash=assets.file_hash())
     schema = controller_schema("walking")
     params = spec_.params
-    from ..control.controller import PRESETS
-
-    if preset not in PRESETS:
-        raise ValueError(f"--preset: unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
-    params = apply_overrides(params, schema, PRESETS[preset], f"preset {preset!r}")
+    params = apply_overrides(params, schema, preset_overrides(preset, "--preset"), f"preset {preset!r}")
     if params_file:
         params = apply_overrides(params, schema, read_params_file(params_file), str(params_file))
     gains = {"kp": None if kp is None else check_gains(kp, "kp").tolist(),
@@ -341,7 +337,7 @@ def register(sub) -> None:
     a.add_argument("--robots", type=int, default=1, help="with --scenario: robots per scenario (robot 0 from "
                    "the gait's state, the others from perturbed starts)")
     a.add_argument("--preset", default="paper", help="named parameter set (hzd_jax.control.controller.PRESETS: "
-                   "paper, robust_cpu); --params, --kp, --kd, --pd-coupling apply on top")
+                   "paper, robust_cpu, robust); --params, --kp, --kd, --pd-coupling apply on top")
     a.add_argument("--params", help="parameter file (JSON {\"params\": {name: value}}, e.g. hzd tune's best_params.json)")
     a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
     a.add_argument("--out", help="write the recorded rollout (.npz)")

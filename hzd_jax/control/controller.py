@@ -267,10 +267,9 @@ PRESETS: dict[str, dict[str, object]] = {
     # tuned for robustness (`hzd tune`); provenance in PRESET_SOURCES, measurements in docs/results.md
     "robust_cpu": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
                    "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053},
-    # beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward
-    "robust": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
-               "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053, "controller.ff_adapt_gain": 4.0},
 }
+# beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward
+PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "

@@ -44,12 +44,17 @@ def read_params_file(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not a JSON parameter file: {e}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("params"), dict):
         raise ConfigError(f"{path}: key 'params': expected a mapping of parameter name -> value")
-    base = doc.get("preset_of", "paper")
+    return {**preset_overrides(doc.get("preset_of", "paper"), f"{path}: key 'preset_of'"), **doc["params"]}
+
+
+def preset_overrides(name, where: str) -> dict[str, Any]:
+    """The {axis: value} overrides of the controller preset `name` (hzd_jax.control.controller.PRESETS), or a
+    ConfigError naming `where` (the key or option that gave the name)."""
     from ..control.controller import PRESETS
 
-    if not isinstance(base, str) or base not in PRESETS:
-        raise ConfigError(f"{path}: key 'preset_of': unknown preset {base!r}; expected one of {sorted(PRESETS)}")
-    return {**PRESETS[base], **doc["params"]}
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ConfigError(f"{where}: unknown preset {name!r}; expected one of {sorted(PRESETS)}")
+    return PRESETS[name]
 
 
 def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where: str):
@@ -83,12 +88,9 @@ def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where
 
 def walking_params(cfg, params):
     """The walking controller's Params with a WalkingControllerConfig's preset, parameter file and fields applied."""
-    from ..control.controller import PRESETS
-
-    if cfg.preset not in PRESETS:
-        raise ConfigError(f"key 'controller.preset': unknown preset {cfg.preset!r}; expected one of {sorted(PRESETS)}")
     schema = controller_schema("walking")
-    params = apply_overrides(params, schema, PRESETS[cfg.preset], f"preset {cfg.preset!r}")
+    params = apply_overrides(params, schema, preset_overrides(cfg.preset, "key 'controller.preset'"),
+                             f"preset {cfg.preset!r}")
     if cfg.params_file:
         params = apply_overrides(params, schema, read_params_file(cfg.params_file), str(cfg.params_file))
     fields = {k: getattr(cfg, k) for k in schema.fields}
@@ -121,4 +123,4 @@ def make_controller(cfg, m) -> ControllerSpec:
 
 
 __all__ = ["make_controller", "make_stand", "make_walking", "walking_params", "apply_overrides",
-           "read_params_file", "CONTROLLERS"]
+           "read_params_file", "preset_overrides", "CONTROLLERS"]

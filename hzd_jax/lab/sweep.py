@@ -740,13 +740,17 @@ def eval_batch(g: "_Group", rids: list[int], sample_list: list[dict], noise_seed
     return finalize(met, float(g.cfg.duration), mass[:n])
 
 
-class _EvalWorker:
-    """A Ray actor for the tuner: eval_batch on its own devices, one compiled rollout per (scene group,
-    width, horizon) kept between calls (an iteration's draws change, the program does not)."""
+class EvalWorker:
+    """The tuner's evaluation (in this process, or as a Ray actor of RayPool.evaluate): eval_batch on its
+    devices, one compiled rollout per (scene group, width, horizon) kept between calls (an iteration's
+    draws change, the program does not)."""
 
-    def __init__(self, controller):
+    def __init__(self, controller=None):
         setup_jax()
         self.controller, self.groups = controller, {}
+
+    def compile_seconds(self) -> float:
+        return sum(g.compile_seconds for g in self.groups.values())
 
     def run(self, cfg, group, rids, sample_list, noise_seed, width):
         key = (group, int(width), float(cfg.duration))
@@ -821,6 +825,8 @@ class RayPool:
         self.size = workers or self.gpus or max(int(res.get("CPU", 1)), 1)
         self.actors: list = []
         self._key = None
+        self.eval_actors: list = []  # the tuner's (evaluate), kept across its calls
+        self._eval_key = None
 
     def chunk_length(self, n: int) -> int:
         """`chunk_size: auto` on the cluster: n rollouts in equal shares over the workers, at most
@@ -874,8 +880,8 @@ class RayPool:
         """eval_batch of every (scene group, rollout ids) job on the tuner's workers (created on the first
         call, kept: their compiled rollouts serve every later call); results in the jobs' order."""
         ray = self.ray
-        if not getattr(self, "eval_actors", None) or self._eval_key != id(controller):
-            cls = ray.remote(**self.opts)(_EvalWorker)
+        if not self.eval_actors or self._eval_key != id(controller):
+            cls = ray.remote(**self.opts)(EvalWorker)
             self.eval_actors, self._eval_key = [cls.remote(controller) for _ in range(self.size)], id(controller)
         ref = ray.put(sample_list)
         # the same group on the same actor each call (its compiled program), groups' batches spread round-robin
@@ -884,7 +890,7 @@ class RayPool:
         return ray.get(hs)
 
     def close_actors(self) -> None:
-        for a in self.actors + list(getattr(self, "eval_actors", None) or []):
+        for a in self.actors + self.eval_actors:
             self.ray.kill(a)
         self.actors, self._key, self.eval_actors = [], None, []
 

@@ -82,7 +82,7 @@ class LabEvaluator:
                 raise ConfigError(f"{where}: key 'params.{name}': also drawn by the perturbations' 'random'; "
                                   "a tuned parameter cannot be perturbed too")
         self.commands = tune_cfg.perturbations.commands
-        self._groups: dict[tuple, lab_sweep._Group] = {}
+        self._local = lab_sweep.EvalWorker(controller) if self.pool is None else None
         self.compile_seconds = 0.0
 
     def _cfg(self, seed: int, n: int, horizon: float, fixed_tuned: dict) -> lab_config.SweepConfig:
@@ -146,15 +146,8 @@ class LabEvaluator:
         if self.pool is not None:
             cols = self.pool.evaluate(cfg_run, jobs, samples, noise, width, controller=self.controller)
         else:
-            cols = []
-            for group, rids in jobs:
-                key = (group, width, float(horizon))
-                if key not in self._groups:
-                    self._groups[key] = lab_sweep._Group(cfg_run, group, record=False, spec=self.controller)
-                g = self._groups[key]
-                g.cfg = cfg_run  # this call's draws (seed, joystick) with the compiled program of its shape
-                cols.append(lab_sweep.eval_batch(g, rids, samples, noise, width))
-            self.compile_seconds = sum(x.compile_seconds for x in self._groups.values())
+            cols = [self._local.run(cfg_run, group, rids, samples, noise, width) for group, rids in jobs]
+            self.compile_seconds = self._local.compile_seconds()
         out = {k: np.zeros(size) for k in ("survived", "time_frac", "vel_rmse", "torque_rms", "cot")}
         for (_, rids), c in zip(jobs, cols):
             idx = np.asarray(rids)
