@@ -183,6 +183,37 @@ def test_frontier_spreads_from_origin_with_nearest_neighbour_warm_starts():
     assert d == sorted(d)  # one worker: strictly spreading out from (0, 0)
 
 
+def _simulated_sources(fr, workers, seed, fail=()):
+    """Run the scheduler with `workers` in flight, finishing a random one each time; the warm-start source
+    of every attempt, by gait."""
+    rng = np.random.default_rng(seed)
+    flight, sources = [], {}
+    while True:
+        for ij, src in fr.ready(busy=[f[0] for f in flight])[: workers - len(flight)]:
+            flight.append((ij, src))
+        if not flight:
+            return sources
+        ij, src = flight.pop(int(rng.integers(len(flight))))
+        sources.setdefault(ij, []).append(src)
+        fr.record(ij, {"success": ij not in fail or len(sources[ij]) > 1,
+                       "warm_from": None if src is B.COLD else list(fr.speed(src))})
+
+
+def test_frontier_warm_starts_do_not_depend_on_workers_or_finishing_order():
+    axes = np.round(np.arange(-3, 6) * 0.1, 9), np.round(np.arange(-2, 3) * 0.1, 9)
+    one = _simulated_sources(B.Frontier(*axes), 1, 0)
+    assert len(one) == 45 and sum(s == [B.COLD] for s in one.values()) == 1
+    for workers, seed in ((2, 1), (2, 2), (4, 3), (8, 4)):
+        assert _simulated_sources(B.Frontier(*axes), workers, seed) == one
+    # every first attempt starts from the gait's parent (its neighbour nearest to (0, 0))
+    fr = B.Frontier(*axes)
+    assert all(s[0] == fr.parent(ij) for ij, s in one.items() if s[0] is not B.COLD)
+    # a failed gait's children wait for it to be retried, then start from their parent
+    bad = fr.index(0.1, 0.0)
+    many = _simulated_sources(B.Frontier(*axes), 4, 5, fail={bad})
+    assert len(many[bad]) == 2 and many[fr.index(0.2, 0.0)] == [bad]
+
+
 def test_frontier_retries_other_neighbour_then_cold_then_gives_up():
     fr = B.Frontier(np.array([0.0, 0.1, 0.2]), np.array([-0.1, 0.0]), max_attempts=3)
     o, a = fr.index(0.0, 0.0), fr.index(0.1, -0.1)

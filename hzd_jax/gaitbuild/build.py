@@ -18,10 +18,12 @@ Layout of a build (the build directory, default `<out>.build/`):
     locks/gait_...lock               flock held by the process solving the gait
 
 Continuation: the scheduler (`Frontier`) keeps a frontier. The grid point nearest to (0, 0)
-cold-starts; a gait becomes ready when one of its 4-neighbours is solved and is warm-started
-from the solved neighbour nearest to (0, 0). A failed gait is retried from another solved
-neighbour, then from a cold start, up to `max_attempts` attempts; every attempt is recorded in
-its status file. With W workers, W gaits are kept in flight (the ready gaits nearest to (0, 0)).
+cold-starts; every other gait has a parent, its 4-neighbour nearest to (0, 0), and its first attempt
+waits for the parent and is warm-started from it, so the warm starts (and, IPOPT being deterministic
+on one machine, the library) do not depend on the number of workers. A gait whose parent failed, or whose
+attempt failed, is retried from another solved neighbour (nearest to (0, 0) first), then from a cold
+start, up to `max_attempts` attempts; every attempt is recorded in its status file. With W workers,
+W gaits are kept in flight (the ready gaits nearest to (0, 0)).
 
 Each attempt is an idempotent task (`run_task`): it takes the gait's lock, returns at once if
 the gait file already exists, else resolves the config's solver (`resolve_solver`: the project's
@@ -166,6 +168,13 @@ class Frontier:
         n, m = len(self.vx_axis), len(self.vy_axis)
         return [(a, b) for a, b in ((i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)) if 0 <= a < n and 0 <= b < m]
 
+    def parent(self, ij) -> tuple[int, int] | None:
+        """The neighbour a gait's first attempt starts from: its neighbour nearest to (0, 0), if nearer than
+        the gait itself (None for the seed). Fixed by the grid alone, so the warm starts, and the library,
+        do not depend on the number of workers or on which solve finished first."""
+        p = min(self.neighbours(ij), key=self.priority, default=None)
+        return p if p is not None and self.priority(p) < self.priority(ij) else None
+
     def _tried(self, ij) -> tuple[set, bool]:
         warm, cold = set(), False
         for a in self.attempts.get(ij, []):
@@ -184,6 +193,12 @@ class Frontier:
         """The warm-start source of the gait's next attempt: a neighbour index, COLD, or False (not ready)."""
         if ij in self.solved or self.exhausted(ij):
             return False
+        if not self.attempts.get(ij):
+            parent = self.parent(ij)
+            if parent is not None and parent not in self.solved and not self.exhausted(parent):
+                return False  # first attempt: wait for the parent, whatever else is solved already
+            if parent in self.solved:
+                return parent
         warm, cold = self._tried(ij)
         nbs = sorted((n for n in self.neighbours(ij) if n in self.solved and n not in warm), key=self.priority)
         if nbs:
