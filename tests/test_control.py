@@ -155,6 +155,33 @@ def test_torque_saturation(mj_model, nominal, setup):
     assert abs(float(u[ctl.foot_left])) <= cap + 1e-6
 
 
+def test_heel_side_foot_cap(mj_model, nominal, setup):
+    """foot_moment_cap_heel c_h: the stance foot motor lies in [-c (l/2) lambda_z, c_h (l/2) lambda_z] / gear
+    (toe-up torque is +), and the heel bound binds where the toe-up request exceeds it; c_h 0 (off): the
+    symmetric eq. 4 clip, bit for bit."""
+    ctl, lib, step = setup
+    base = Params.default(nominal)
+    c, c_h = float(base.foot_moment_cap), 0.05
+    hit = 0
+    for q, v in random_states(mj_model, 6, seed=4, spread=0.3):
+        cs = ctl.init(base, _obs(q, v, 0.0))
+        u0, _, info = step(base, cs, _obs(q, v, 0.05), lib)
+        f = ctl.foot_right if bool(info.stance_right) else ctl.foot_left
+        unit = spec.FOOT_LENGTH / 2 * max(float(info.lam[2]), 0.0) / nominal.gear[f]
+        lim = min(float(base.torque_limit[f]), c * unit)
+        assert float(u0[f]) == float(np.clip(np.float32(info.u[f]), -np.float32(lim), np.float32(lim)))
+        on = base.replace(foot_moment_cap_heel=jnp.asarray(c_h, jnp.float32))
+        u1, _, info1 = step(on, cs, _obs(q, v, 0.05), lib)
+        np.testing.assert_array_equal(np.delete(np.asarray(u1), f), np.delete(np.asarray(u0), f))
+        assert -c * unit - 1e-6 <= float(u1[f]) <= c_h * unit + 1e-6
+        if float(info1.u[f]) > c_h * unit:
+            hit += 1
+            assert float(u1[f]) == pytest.approx(c_h * unit, rel=1e-5)
+        else:
+            assert float(u1[f]) == float(u0[f])
+    assert hit > 0  # the heel bound bound at least once
+
+
 def test_command_rate_limit(mj_model, nominal, setup):
     """command_rate: v^d starts at the first step's command and then moves toward the command by at most
     command_rate * dt per control step (per axis); 0 leaves v^d = command."""

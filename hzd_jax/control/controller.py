@@ -70,6 +70,11 @@ One control step:
     (as in the authors' released code).
  7. Saturation at the motor limits; the stance foot motor also at the foot-moment
     limit of eq. 4, (l/2) lambda_z (foot_moment_cap; the authors' code does the same).
+    Heel-side cap (ours; Params.foot_moment_cap_heel c_h, 0 = off by default): the toe-up stance foot
+    torque (motor +, centre of pressure toward the heel) is bounded by c_h (l/2) lambda_z instead. Eq. 4's
+    bound is symmetric about the ankle, but the ankle sits 0.05 m ahead of the heel and 0.09 m behind the toe:
+    0.7 (l/2) = 0.049 m is 98 % of the heel's lever and 54 % of the toe's, and after a push from behind the
+    capped torque spins the new stance foot about its heel (docs/results.md, "Pushes from behind").
  8. Options against model mismatch (ours, not the paper's; off by default, so the paper preset is unchanged):
     * Torque-scale estimate theta (ff_adapt_gain > 0): u_ff <- theta u_ff, and the stance foot cap of 7 also
       scaled by theta (lambda_z is the nominal model's). Derivation: a plant whose rigid-body torques are s x the
@@ -212,6 +217,9 @@ class Params:
     fp_model_height: () LIP height z0 [m]; 0 (default): the measured pelvis height above the stance sole
     fp_inward_limit: () largest shift of the swing foot toward the stance foot [m] (no leg crossing), applied
         after fp_limit; default 1.0 (never binds)
+    foot_moment_cap_heel: () c_h in [0, 1]: the toe-up stance foot torque (motor +, the centre of pressure
+        toward the heel) is bounded by c_h (l/2) lambda_z (theta-scaled like foot_moment_cap); 0 (default): off,
+        both directions bounded by foot_moment_cap
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -244,6 +252,7 @@ class Params:
     fp_model_gain: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "-"})
     fp_model_height: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m"})
     fp_inward_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
+    foot_moment_cap_heel: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -257,7 +266,7 @@ class Params:
                    ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
-                   fp_inward_limit=a(FP_INWARD_LIMIT))
+                   fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0))
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -497,8 +506,12 @@ class WalkingController:
         cap = params.foot_moment_cap * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / gear[foot]
         cap = jnp.where(adapt, theta * cap, cap)  # lam is the nominal model's: theta rescales it to the plant
         lim_foot = jnp.where(params.foot_moment_cap > 0.0, jnp.minimum(lim[foot], cap), lim[foot])
+        # heel side (toe-up torque, motor +; foot_moment_cap_heel 0: off, the bounds are -lim, lim bit for bit)
+        cap_heel = params.foot_moment_cap_heel * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / gear[foot]
+        cap_heel = jnp.where(adapt, theta * cap_heel, cap_heel)
+        hi_foot = jnp.where(params.foot_moment_cap_heel > 0.0, jnp.minimum(lim[foot], cap_heel), lim_foot)
         lim = lim.at[foot].set(lim_foot)
-        ctrl = jnp.clip(u, -lim, lim)
+        ctrl = jnp.clip(u, -lim, lim.at[foot].set(hi_foot))
 
         # ---- 8. updates of theta and the output integral, both frozen while their motors saturate
         clipped = jnp.abs(u - ctrl) > 0.0
