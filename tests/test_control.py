@@ -182,6 +182,31 @@ def test_heel_side_foot_cap(mj_model, nominal, setup):
     assert hit > 0  # the heel bound bound at least once
 
 
+def test_step_rate_adaptation(mj_model, nominal, setup):
+    """step_rate_gain k: the phase advances at r = 1 + clip(k (|v~ - v^d| - dead), 0, max - 1), i.e. t_impact
+    moves back by dt (r - 1) per control step; off (k 0): t_impact and the motor command are the paper's, bit
+    for bit."""
+    ctl, lib, step = setup
+    base = Params.default(nominal, command=(0.3, 0.0))
+    (q, v), = random_states(mj_model, 1, seed=5, spread=0.2)
+    cs = ctl.init(base, _obs(q, v, 0.0))
+    u0, s0, info0 = step(base, cs, _obs(q, v, 0.05), lib)
+    assert float(s0.t_impact) == float(cs.t_impact)
+    err = float(np.linalg.norm(np.asarray(info0.v_tilde) - np.array([0.3, 0.0])))
+    assert err > 0.2  # the random state is off the gait's velocity
+    for k, mx in ((0.5, 3.0), (50.0, 1.5)):  # unsaturated; saturated at step_rate_max
+        on = base.replace(step_rate_gain=jnp.asarray(k, jnp.float32), step_rate_dead=jnp.asarray(0.1, jnp.float32),
+                          step_rate_max=jnp.asarray(mx, jnp.float32))
+        u1, s1, info1 = step(on, cs, _obs(q, v, 0.05), lib)
+        r = 1.0 + min(k * (err - 0.1), mx - 1.0)
+        assert float(cs.t_impact) - float(s1.t_impact) == pytest.approx(ctl.control_dt * (r - 1.0), rel=1e-4)
+        np.testing.assert_array_equal(np.asarray(info1.y), np.asarray(info0.y))  # this step's phase is unchanged
+        assert np.abs(np.asarray(info1.dy) - np.asarray(info0.dy)).max() > 0  # dy^d/dt scales with r
+    # the next step runs at the advanced phase
+    _, _, info2 = step(on, s1, _obs(q, v, 0.051), lib)
+    assert float(info2.tau) == pytest.approx((0.051 - float(s1.t_impact)) / ctl.step_time, rel=1e-5)
+
+
 def test_command_rate_limit(mj_model, nominal, setup):
     """command_rate: v^d starts at the first step's command and then moves toward the command by at most
     command_rate * dt per control step (per axis); 0 leaves v^d = command."""

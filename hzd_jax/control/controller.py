@@ -220,6 +220,9 @@ class Params:
     foot_moment_cap_heel: () c_h in [0, 1]: the toe-up stance foot torque (motor +, the centre of pressure
         toward the heel) is bounded by c_h (l/2) lambda_z (theta-scaled like foot_moment_cap); 0 (default): off,
         both directions bounded by foot_moment_cap
+    step_rate_gain: () k_r [s/m]: the phase runs at rate r = 1 + clip(k_r max(|v~ - v^d| - step_rate_dead, 0),
+        0, step_rate_max - 1) per nominal step time (a large velocity error ends the step early); 0 (default): off
+    step_rate_dead: () dead band of |v~ - v^d| [m/s]; step_rate_max: () largest phase rate [-]
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -253,6 +256,9 @@ class Params:
     fp_model_height: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m"})
     fp_inward_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     foot_moment_cap_heel: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    step_rate_gain: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "s/m"})
+    step_rate_dead: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m/s"})
+    step_rate_max: jax.Array = dataclasses.field(metadata={"range": (1, 3), "unit": "-"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -266,7 +272,8 @@ class Params:
                    ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
-                   fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0))
+                   fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0),
+                   step_rate_gain=a(0.0), step_rate_dead=a(0.1), step_rate_max=a(2.0))
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -473,7 +480,13 @@ class WalkingController:
         delta = delta.at[1].set(side * jnp.maximum(side * delta[1], -params.fp_inward_limit))
         yd, dyd_dtau = self.desired_outputs(gait, stance_right, tau, delta)
         y = kin.y - yd
-        dy = kin.Jy @ qvel - dyd_dtau / T
+        # step-time adaptation (step_rate_gain 0: off, rate 1 and t_impact unchanged bit for bit)
+        speed_err = jnp.sqrt(jnp.sum((v_tilde - vd) ** 2))
+        rate_on = params.step_rate_gain > 0.0
+        phase_rate = 1.0 + jnp.clip(params.step_rate_gain * jnp.maximum(speed_err - params.step_rate_dead, 0.0),
+                                    0.0, jnp.maximum(params.step_rate_max - 1.0, 0.0))
+        dy = kin.Jy @ qvel - jnp.where(rate_on, phase_rate * dyd_dtau, dyd_dtau) / T
+        t_impact = jnp.where(rate_on, t_impact - self.control_dt * (phase_rate - 1.0), t_impact)
 
         # ---- 5. feedforward
         v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
