@@ -182,3 +182,29 @@ def test_robust_preset_walks_a_plant_that_the_paper_preset_drops(walking, mj_mod
         met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
         alive[name] = bool(met.alive)
     assert alive == {"paper": False, "robust": True}, alive
+
+
+@pytest.mark.slow
+def test_heel_cap_and_step_rate_survive_a_push_from_behind(walking, mj_model):
+    """MuJoCo C, flat ground, vx 0: 200 N for 0.1 s from behind (180 deg) at 3 s. `robust` falls within 0.5 s
+    (the new stance foot spins about its heel at the eq. 4 cap: measured 0.23 s after the push); with the heel-side
+    cap and the step-time adaptation (foot_moment_cap_heel 0.4, step_rate_gain 1 s/m) it walks on to 6 s."""
+    from hzd_jax.control.controller import PRESETS
+    from hzd_jax.lab.config import controller_schema
+    from hzd_jax.lab.controller import apply_overrides
+    from hzd_jax.sim import engine as eng
+
+    m = mj_model
+    ids = eng.scene_ids(m)
+    q0, qd0 = walking.initial_state(np.zeros(2))
+    setup = eng.make_setup(m, ids, 6.0, 1.0)
+    result = {}
+    for name, extra in (("robust", {}),
+                        ("option", {"controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.0})):
+        params = apply_overrides(walking.params, controller_schema("walking"), {**PRESETS["robust"], **extra}, name)
+        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()),
+                                 push_force=(-200.0, 0.0, 0.0), push_time=3.0, push_phase=0.5, push_duration=0.1)
+        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+        result[name] = (bool(met.alive), float(met.fail_time))
+    assert not result["robust"][0] and 3.0 < result["robust"][1] < 3.5, result
+    assert result["option"][0], result
