@@ -49,6 +49,8 @@ def test_shipped_configs_load():
     ("grid: {command.vx: [0.0, 0.5]}\n", "'grid.command.vx'", "the 'stand' controller holds still"),
     ("fixed: {push.force: 10}\ngrid: {push.force: [1, 2]}\n", "'grid.push.force'", "also set in 'fixed.push.force'"),
     ("record_hz: 300\n", "'record_hz'", "divides 1000"),
+    ("record_hz: 0\n", "'record_hz'", "greater than 0"),
+    ("1: 2\n", "key 1", "unknown key"),
     ("controller: {kind: running}\n", "'controller'", "kind"),
     ("factors: {plant.mass_scale: []}\n", "'factors.plant.mass_scale'", "non-empty list"),
     ("factors: {plant.mass_scale: [1.0, 0]}\n", "'factors.plant.mass_scale[1]'", "a number in (0, 10]"),
@@ -67,6 +69,8 @@ def assert_config_error(path, key, expected):
     msg = str(e.value)
     assert str(path) in msg and key in msg and expected in msg, msg
     assert "\n" not in msg
+    # named once, not wrapped in pydantic's "Value error" of a nested validation
+    assert msg.count(str(path)) == 1 and "Value error" not in msg and "SweepConfig" not in msg, msg
 
 
 def test_formats_agree(tmp_path):

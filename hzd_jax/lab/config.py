@@ -18,6 +18,7 @@ PD gains, foot-placement and acceleration-regulator gains).
 
 from __future__ import annotations
 
+import contextvars
 import dataclasses
 import json
 import math
@@ -295,6 +296,10 @@ class JoystickConfig(_Strict):
     vy: tuple[float, float] = (0.0, 0.0)
 
 
+#: what a SweepConfig's errors name: 'SweepConfig' when built in Python, the file when read by from_dict
+_WHERE: contextvars.ContextVar[str] = contextvars.ContextVar("sweep_config_where", default="SweepConfig")
+
+
 class SweepConfig(_Strict):
     """A robustness sweep.
 
@@ -335,12 +340,14 @@ class SweepConfig(_Strict):
     joystick: JoystickConfig | None = None
 
     def __init__(self, **data):
-        """Constructed in Python: validated like a file (one-line ConfigError naming 'SweepConfig' and the key)."""
+        """Constructed in Python: validated like a file (one-line ConfigError naming 'SweepConfig', or the
+        file `from_dict` reads, and the key)."""
+        where = _WHERE.get()
         try:
             super().__init__(**data)
         except pydantic.ValidationError as e:
-            raise _config_error(e, data, "SweepConfig") from None
-        _semantic_checks(self, "SweepConfig")
+            raise _config_error(e, data, where) from None
+        _semantic_checks(self, where)
 
     @pydantic.field_validator("chunk_size", mode="before")
     @classmethod
@@ -485,12 +492,14 @@ def _semantic_checks(cfg: SweepConfig, where: str) -> None:
 
 def from_dict(data: dict, where: str = "<config>") -> SweepConfig:
     """Validate a dict into a SweepConfig; errors name `where` and the key."""
+    bad = [k for k in data if not isinstance(k, str)]
+    if bad:
+        raise ConfigError(f"{where}: key {bad[0]!r}: unknown key; expected one of {sorted(SweepConfig.model_fields)}")
+    token = _WHERE.set(where)
     try:
-        cfg = SweepConfig.model_validate(data)
-    except pydantic.ValidationError as e:
-        raise _config_error(e, data, where) from None
-    _semantic_checks(cfg, where)
-    return cfg
+        return SweepConfig(**data)
+    finally:
+        _WHERE.reset(token)
 
 
 def _config_error(e: "pydantic.ValidationError", data: dict, where: str) -> ConfigError:
