@@ -163,7 +163,7 @@ def _pytree(cls):
 
 #: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
-                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
+                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_ki", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
                                             "command_rate", "command_ff")}}
 ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")}})
 
@@ -175,6 +175,8 @@ class Params:
     kp, kd: (9,) output PD gains, eq. 21 [N m per output unit, N m s per output unit], joint side
     command: (2,) commanded step velocity v^d (x, y) in the stance-sole yaw frame [m/s]
     fp_kp, fp_kd: (2,) foot-placement PD gains K~p, K~d [s]
+    fp_ki: (2,) foot-placement gain on the regulator's velocity integral I (step 5) [-]: Delta += fp_ki I;
+        0 (default): off
     fp_limit: (2,) bound on |Delta| [m]
     acc_kp: (2,) [1/s^2], acc_kv: (2,) [1/s], acc_ki: (2,) [1/s^2]: acceleration regulator
     acc_decay: () integral decay gamma per control step
@@ -203,6 +205,8 @@ class Params:
         force (1.0: eq. 4 as printed); 0.0: off
     ff_adapt_gain: () rate of the feedforward's torque-scale estimate theta (step 8) [1/s]; 0: off (theta = 1)
     ff_adapt_leak: () pull of theta back to 1 [1/s]; ff_adapt_min, ff_adapt_max: () bounds of theta [-]
+    ff_adapt_ref: () the projection r that theta holds (it learns from r - ff_adapt_ref): the nominal plant's own
+        steady PD share at theta 1 (negative: the springy stance leg), so that theta reads 1 there [-]; 0: off
     out_ki: (9,) integral gains on the outputs y [N m per output unit s] (joint side, like kp); all 0: off
     out_int_leak: () leak of the output integral [1/s]; out_int_limit: () bound on |out_ki I| per output [N m]
     fp_model: (2,) w in [0, 1] per axis: foot-placement offset Delta = (1 - w) Delta_paper + w Delta_LIP
@@ -219,6 +223,7 @@ class Params:
     command: jax.Array = dataclasses.field(metadata={"axis": False})  # set from Obs.command
     fp_kp: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
     fp_kd: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
+    fp_ki: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "-"})
     fp_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     acc_kp: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s^2"})
     acc_kv: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
@@ -237,6 +242,7 @@ class Params:
     ff_adapt_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
     ff_adapt_min: jax.Array = dataclasses.field(metadata={"range": (0.1, 1), "unit": "-"})
     ff_adapt_max: jax.Array = dataclasses.field(metadata={"range": (1, 10), "unit": "-"})
+    ff_adapt_ref: jax.Array = dataclasses.field(metadata={"range": (-1, 1), "unit": "-"})
     out_ki: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit s"})
     out_int_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
     out_int_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1000), "unit": "N m"})
@@ -249,12 +255,14 @@ class Params:
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
         a = lambda x: jnp.asarray(np.asarray(x, float), dtype)  # noqa: E731
         return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
+                   fp_ki=a((0.0, 0.0)),
                    fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
                    command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF),
                    ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
+                   ff_adapt_ref=a(0.0),
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
                    fp_inward_limit=a(FP_INWARD_LIMIT))
@@ -451,8 +459,10 @@ class WalkingController:
         vd_lim = vd_prev + jnp.clip(params.command - vd_prev, -rate, rate)
         vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
 
-        # ---- 3-4. foot placement and outputs
+        # ---- 3-4. foot placement (+ the velocity integral of step 5; fp_ki 0: off) and outputs
+        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last)
+        delta_paper = jnp.where(jnp.any(params.fp_ki > 0.0), delta_paper + params.fp_ki * v_int, delta_paper)
         z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
         delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
                                          params.fp_model_gain)
@@ -467,7 +477,6 @@ class WalkingController:
         dy = kin.Jy @ qvel - dyd_dtau / T
 
         # ---- 5. feedforward
-        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         ddq = gait.curve("ddq", stance_right, tau)[0]
         # the filtered command's rate; on an axis whose filter is off (command_rate 0) vd_lim = vd_prev, so a
         # command step is not differentiated into a one-period spike
@@ -505,6 +514,7 @@ class WalkingController:
         sag = jnp.where(stance_right, jnp.asarray(self.sagittal_right), jnp.asarray(self.sagittal_left))
         ff_j, pd_j = u_ff[sag] * gear[sag], tau_pd[sag]
         r = jnp.clip(jnp.sum(ff_j * pd_j) / (jnp.sum(ff_j * ff_j) + 1.0), -1.0, 1.0)
+        r = r - params.ff_adapt_ref
         th_new = theta + self.control_dt * (params.ff_adapt_gain * r - params.ff_adapt_leak * (theta - 1.0))
         th_new = jnp.clip(th_new, params.ff_adapt_min, params.ff_adapt_max)
         window = (tau >= ADAPT_TAU[0]) & (tau <= ADAPT_TAU[1])
