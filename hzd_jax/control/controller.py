@@ -76,10 +76,11 @@ One control step:
       model's (mass_scale s) and whose motors are k x stronger (motor_scale k) needs theta* = s / k; with the
       motion tracked (qdd ~ qdd^d), k (theta u_ff + u_pd) = s u_ff, so the PD torque is u_pd = (theta* - theta) u_ff
       and its projection r = <u_pd, u_ff> / (|u_ff|^2 + 1 N^2 m^2), clipped to [-1, 1], measures theta* - theta.
-      theta <- clip(theta + dt (ff_adapt_gain r - ff_adapt_leak (theta - 1)), ff_adapt_min, ff_adapt_max), held
-      while a motor of the projection saturates. The projection uses the stance leg's hip pitch and knee (joint
-      side), which carry the weight: the stance hip roll's feedforward also moves with the lateral state and
-      would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
+      theta <- clip(theta + dt (ff_adapt_gain (r - ff_adapt_ref) - ff_adapt_leak (theta - 1)), ff_adapt_min,
+      ff_adapt_max), held while a motor of the projection saturates. On the nominal plant r is not 0 at theta 1
+      (the PD's steady share on the springy stance leg): ff_adapt_ref, that share, makes theta read 1 there.
+      The projection uses the stance leg's hip pitch and knee (joint side), which carry the weight: the stance
+      hip roll's feedforward also moves with the lateral state and would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
       the PD torque, averaged over 1 / ff_adapt_gain seconds.
     * Output integral (out_ki > 0): e = K_p y + K_d dy + clip(out_ki I, +-out_int_limit), I <- (1 - dt
       out_int_leak) I + dt y, |out_ki I| <= out_int_limit (clamp), held while a motor of the PD (all but the stance
@@ -163,7 +164,7 @@ def _pytree(cls):
 
 #: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
-                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_ki", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
+                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
                                             "command_rate", "command_ff")}}
 ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")}})
 
@@ -175,8 +176,6 @@ class Params:
     kp, kd: (9,) output PD gains, eq. 21 [N m per output unit, N m s per output unit], joint side
     command: (2,) commanded step velocity v^d (x, y) in the stance-sole yaw frame [m/s]
     fp_kp, fp_kd: (2,) foot-placement PD gains K~p, K~d [s]
-    fp_ki: (2,) foot-placement gain on the regulator's velocity integral I (step 5) [-]: Delta += fp_ki I;
-        0 (default): off
     fp_limit: (2,) bound on |Delta| [m]
     acc_kp: (2,) [1/s^2], acc_kv: (2,) [1/s], acc_ki: (2,) [1/s^2]: acceleration regulator
     acc_decay: () integral decay gamma per control step
@@ -223,7 +222,6 @@ class Params:
     command: jax.Array = dataclasses.field(metadata={"axis": False})  # set from Obs.command
     fp_kp: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
     fp_kd: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
-    fp_ki: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "-"})
     fp_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     acc_kp: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s^2"})
     acc_kv: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
@@ -255,7 +253,6 @@ class Params:
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
         a = lambda x: jnp.asarray(np.asarray(x, float), dtype)  # noqa: E731
         return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
-                   fp_ki=a((0.0, 0.0)),
                    fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
@@ -459,10 +456,8 @@ class WalkingController:
         vd_lim = vd_prev + jnp.clip(params.command - vd_prev, -rate, rate)
         vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
 
-        # ---- 3-4. foot placement (+ the velocity integral of step 5; fp_ki 0: off) and outputs
-        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
+        # ---- 3-4. foot placement and outputs
         delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last)
-        delta_paper = jnp.where(jnp.any(params.fp_ki > 0.0), delta_paper + params.fp_ki * v_int, delta_paper)
         z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
         delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
                                          params.fp_model_gain)
@@ -477,6 +472,7 @@ class WalkingController:
         dy = kin.Jy @ qvel - dyd_dtau / T
 
         # ---- 5. feedforward
+        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         ddq = gait.curve("ddq", stance_right, tau)[0]
         # the filtered command's rate; on an axis whose filter is off (command_rate 0) vd_lim = vd_prev, so a
         # command step is not differentiated into a one-period spike
