@@ -72,6 +72,20 @@ def test_theta_scales_the_feedforward(step_setup):
     assert abs(float(new2.ff_scale) - 1.2) <= ctl.control_dt * 2.0 * 1.0 + 1e-6
 
 
+def test_reference_shifts_the_learning_signal(step_setup):
+    """ff_adapt_ref rho: theta learns from r - rho, so one update in the learning window moves theta by exactly
+    -dt gain rho more than without it (r is the same: theta's first use is the same)."""
+    ctl, lib, step, params, state, obs = step_setup
+    gain, rho = 4.0, -0.05
+    on = params.replace(ff_adapt_gain=jnp.asarray(gain, jnp.float32))
+    mid = obs.replace(time=jnp.asarray(0.15, jnp.float32))  # tau 0.375: inside the learning window
+    _, s0, i0 = step(on, state, mid)
+    _, s1, i1 = step(on.replace(ff_adapt_ref=jnp.asarray(rho, jnp.float32)), state, mid)
+    np.testing.assert_array_equal(np.asarray(i1.u), np.asarray(i0.u))  # the step itself is unchanged
+    assert float(s0.ff_scale) != 1.0  # it learned
+    assert float(s1.ff_scale) - float(s0.ff_scale) == pytest.approx(-ctl.control_dt * gain * rho, rel=1e-3)
+
+
 def test_theta_bounds_hold(step_setup):
     """A huge gain pushes theta to a bound and never past it."""
     ctl, lib, step, params, state, obs = step_setup
@@ -182,3 +196,26 @@ def test_robust_preset_walks_a_plant_that_the_paper_preset_drops(walking, mj_mod
         met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
         alive[name] = bool(met.alive)
     assert alive == {"paper": False, "robust": True}, alive
+
+
+@pytest.mark.slow
+def test_robust_preset_tracks_lateral_walking_in_mujoco(tmp_path):
+    """MuJoCo C, nominal plant, lateral 0.3 m/s for 10 s: with the estimate unreferenced (ff_adapt_ref 0, the
+    previous `robust`) theta settles about 4 % low and the step-averaged lateral velocity lags the command by more
+    than the issue's 0.05 m/s; referenced to the nominal PD share (`robust`), theta reads about 1 and the error is
+    within 0.05 m/s."""
+    import json
+
+    from hzd_jax.commands.walk import walk
+
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"preset_of": "robust", "params": {"controller.ff_adapt_ref": 0.0}}))
+    out = {}
+    for name, kw in (("old", {"params_file": str(old)}), ("robust", {"preset": "robust"})):
+        s, rec, _ = walk(0.0, 0.3, 10.0, engine="mujoco", **kw)  # the file's preset_of, or the preset: once
+        assert s["survived"], name
+        theta = np.asarray(rec.info.ff_scale)[-4000:].mean()  # the last 4 s (1 kHz frames)
+        out[name] = (s["velocity_error"], float(theta))
+    (e_old, th_old), (e_new, th_new) = out["old"], out["robust"]
+    assert th_old < 0.975 and abs(th_new - 1.0) < 0.03, out
+    assert e_old > 0.05 and e_new <= 0.05, out

@@ -273,8 +273,10 @@ PRESETS: dict[str, dict[str, object]] = {
     "robust_cpu": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
                    "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053},
 }
-# beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward
-PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0}
+# beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward (referenced to
+# the nominal plant's PD share, so that it reads 1 there) and a faster lateral command filter
+PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0, "controller.ff_adapt_ref": -0.015,
+                     "controller.command_rate[y]": 0.2}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
@@ -282,9 +284,11 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                    "config": "configs/tune_robust_cpu_stage2.yaml", "code_version": "4d90442 (stage 1), a2ff396 (stage 2)",
                    "iteration": "stage 2, iteration 4 of 8 (best validation)",
                    "results": "docs/results.md#gain-tuning-hzd-tune"},
-    "robust": {"command": "robust_cpu's values plus controller.ff_adapt_gain 4.0 (the mechanism that helped, issue 25)",
+    "robust": {"command": "robust_cpu's values plus controller.ff_adapt_gain 4.0 (the mechanism that helped, issue 25), "
+                          "controller.ff_adapt_ref -0.015 and controller.command_rate[y] 0.2 (chosen by the eight "
+                          "scenarios' tracking in MJX, hzd walk --scenario all)",
                "config": "configs/walk_envelope_cpu.yaml (compared with hzd compare against paper and robust_cpu)",
-               "code_version": "441256b", "iteration": "-",
+               "code_version": "441256b (ff_adapt_gain), 35d0deb (ff_adapt_ref, command_rate[y])", "iteration": "-",
                "results": "docs/results.md#beyond-the-paper-what-each-mechanism-changed"},
 }
 
