@@ -81,10 +81,11 @@ One control step:
       model's (mass_scale s) and whose motors are k x stronger (motor_scale k) needs theta* = s / k; with the
       motion tracked (qdd ~ qdd^d), k (theta u_ff + u_pd) = s u_ff, so the PD torque is u_pd = (theta* - theta) u_ff
       and its projection r = <u_pd, u_ff> / (|u_ff|^2 + 1 N^2 m^2), clipped to [-1, 1], measures theta* - theta.
-      theta <- clip(theta + dt (ff_adapt_gain r - ff_adapt_leak (theta - 1)), ff_adapt_min, ff_adapt_max), held
-      while a motor of the projection saturates. The projection uses the stance leg's hip pitch and knee (joint
-      side), which carry the weight: the stance hip roll's feedforward also moves with the lateral state and
-      would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
+      theta <- clip(theta + dt (ff_adapt_gain (r - ff_adapt_ref) - ff_adapt_leak (theta - 1)), ff_adapt_min,
+      ff_adapt_max), held while a motor of the projection saturates. On the nominal plant r is not 0 at theta 1
+      (the PD's steady share on the springy stance leg): ff_adapt_ref, that share, makes theta read 1 there.
+      The projection uses the stance leg's hip pitch and knee (joint side), which carry the weight: the stance
+      hip roll's feedforward also moves with the lateral state and would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
       the PD torque, averaged over 1 / ff_adapt_gain seconds.
     * Output integral (out_ki > 0): e = K_p y + K_d dy + clip(out_ki I, +-out_int_limit), I <- (1 - dt
       out_int_leak) I + dt y, |out_ki I| <= out_int_limit (clamp), held while a motor of the PD (all but the stance
@@ -208,6 +209,8 @@ class Params:
         force (1.0: eq. 4 as printed); 0.0: off
     ff_adapt_gain: () rate of the feedforward's torque-scale estimate theta (step 8) [1/s]; 0: off (theta = 1)
     ff_adapt_leak: () pull of theta back to 1 [1/s]; ff_adapt_min, ff_adapt_max: () bounds of theta [-]
+    ff_adapt_ref: () the projection r that theta holds (it learns from r - ff_adapt_ref): the nominal plant's own
+        steady PD share at theta 1 (negative: the springy stance leg), so that theta reads 1 there [-]; 0: off
     out_ki: (9,) integral gains on the outputs y [N m per output unit s] (joint side, like kp); all 0: off
     out_int_leak: () leak of the output integral [1/s]; out_int_limit: () bound on |out_ki I| per output [N m]
     fp_model: (2,) w in [0, 1] per axis: foot-placement offset Delta = (1 - w) Delta_paper + w Delta_LIP
@@ -248,6 +251,7 @@ class Params:
     ff_adapt_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
     ff_adapt_min: jax.Array = dataclasses.field(metadata={"range": (0.1, 1), "unit": "-"})
     ff_adapt_max: jax.Array = dataclasses.field(metadata={"range": (1, 10), "unit": "-"})
+    ff_adapt_ref: jax.Array = dataclasses.field(metadata={"range": (-1, 1), "unit": "-"})
     out_ki: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit s"})
     out_int_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
     out_int_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1000), "unit": "N m"})
@@ -270,6 +274,7 @@ class Params:
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
                    command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF),
                    ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
+                   ff_adapt_ref=a(0.0),
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
                    fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0),
@@ -284,8 +289,10 @@ PRESETS: dict[str, dict[str, object]] = {
     "robust_cpu": {"controller.kp_scale": 1.4680, "controller.kd_scale": 2.7506,
                    "controller.fp_kp[y]": 0.0958, "controller.fp_kd[y]": 0.2053},
 }
-# beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward
-PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0}
+# beyond the paper: robust_cpu's gains with the online torque-scale estimate of the feedforward (referenced to
+# the nominal plant's PD share, so that it reads 1 there) and a faster lateral command filter
+PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0, "controller.ff_adapt_ref": -0.015,
+                     "controller.command_rate[y]": 0.2}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
@@ -293,9 +300,11 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                    "config": "configs/tune_robust_cpu_stage2.yaml", "code_version": "4d90442 (stage 1), a2ff396 (stage 2)",
                    "iteration": "stage 2, iteration 4 of 8 (best validation)",
                    "results": "docs/results.md#gain-tuning-hzd-tune"},
-    "robust": {"command": "robust_cpu's values plus controller.ff_adapt_gain 4.0 (the mechanism that helped, issue 25)",
+    "robust": {"command": "robust_cpu's values plus controller.ff_adapt_gain 4.0 (the mechanism that helped, issue 25), "
+                          "controller.ff_adapt_ref -0.015 and controller.command_rate[y] 0.2 (chosen by the eight "
+                          "scenarios' tracking in MJX, hzd walk --scenario all)",
                "config": "configs/walk_envelope_cpu.yaml (compared with hzd compare against paper and robust_cpu)",
-               "code_version": "441256b", "iteration": "-",
+               "code_version": "441256b (ff_adapt_gain), 35d0deb (ff_adapt_ref, command_rate[y])", "iteration": "-",
                "results": "docs/results.md#beyond-the-paper-what-each-mechanism-changed"},
 }
 
@@ -531,6 +540,7 @@ class WalkingController:
         sag = jnp.where(stance_right, jnp.asarray(self.sagittal_right), jnp.asarray(self.sagittal_left))
         ff_j, pd_j = u_ff[sag] * gear[sag], tau_pd[sag]
         r = jnp.clip(jnp.sum(ff_j * pd_j) / (jnp.sum(ff_j * ff_j) + 1.0), -1.0, 1.0)
+        r = r - params.ff_adapt_ref
         th_new = theta + self.control_dt * (params.ff_adapt_gain * r - params.ff_adapt_leak * (theta - 1.0))
         th_new = jnp.clip(th_new, params.ff_adapt_min, params.ff_adapt_max)
         window = (tau >= ADAPT_TAU[0]) & (tau <= ADAPT_TAU[1])
