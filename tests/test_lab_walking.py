@@ -80,6 +80,13 @@ def test_config_section_overrides_the_controllers_params(mj_model, tmp_path):
         walking_params(c, nominal)
     with pytest.raises(ConfigError, match=r"unknown preset 'fast'; expected one of \['paper', 'robust', 'robust_cpu'\]"):
         walking_params(config.WalkingControllerConfig(preset="fast"), nominal)
+    # a preset and a file whose preset_of is the same preset: its whole-field scales apply once
+    robust = walking_params(config.WalkingControllerConfig(preset="robust"), nominal)
+    pfile.write_text(json_.dumps({"preset_of": "robust", "params": {}}))
+    both = walking_params(config.WalkingControllerConfig(preset="robust", params_file=str(pfile)), nominal)
+    for f in dataclasses.fields(Params):
+        np.testing.assert_array_equal(np.asarray(getattr(both, f.name)), np.asarray(getattr(robust, f.name)), err_msg=f.name)
+    assert not np.allclose(np.asarray(robust.kp), np.asarray(nominal.kp))
 
 
 @pytest.mark.parametrize("text, key, expected", [

@@ -129,7 +129,7 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
     from ..gaitlib.library import default_library_path
     from ..interface import CONTROL_DT
     from ..lab.config import controller_schema
-    from ..lab.controller import apply_overrides, preset_overrides, read_params_file
+    from ..lab.controller import apply_overrides, preset_and_file
     from ..lab.sweep import setup_jax
     from ..model import assets
     from ..sim import engine as eng
@@ -155,9 +155,7 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
     spec_ = make_walking_spec(assets.load_model("flat"), path, model_hash=assets.file_hash())
     schema = controller_schema("walking")
     params = spec_.params
-    params = apply_overrides(params, schema, preset_overrides(preset, "--preset"), f"preset {preset!r}")
-    if params_file:
-        params = apply_overrides(params, schema, read_params_file(params_file), str(params_file))
+    params = apply_overrides(params, schema, *preset_and_file(preset, params_file, "--preset"))
     gains = {"kp": None if kp is None else check_gains(kp, "kp").tolist(),
              "kd": None if kd is None else check_gains(kd, "kd").tolist(), "pd_coupling": pd_coupling}
     params = apply_overrides(params, schema, gains, "--")

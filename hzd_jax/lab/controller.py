@@ -57,6 +57,17 @@ def preset_overrides(name, where: str) -> dict[str, Any]:
     return PRESETS[name]
 
 
+def preset_and_file(preset, params_file, where: str) -> tuple[dict[str, Any], str]:
+    """The overrides of a preset (named by `where`) with a parameter file's on top, merged into one dict so that
+    each name is applied once (a `*_scale` in both the preset and the file's `preset_of` scales once, not twice),
+    and the label of their errors (the file, else the preset)."""
+    overrides = dict(preset_overrides(preset, where))
+    if params_file:
+        overrides.update(read_params_file(params_file))
+        return overrides, str(params_file)
+    return overrides, f"preset {preset!r}"
+
+
 def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where: str):
     """params with overrides {Params field or controller axis: value} applied (checked against the schema);
     whole-field scales (`controller.<field>_scale`) first, then absolute values."""
@@ -89,10 +100,7 @@ def apply_overrides(params, schema: AxisSchema, overrides: dict[str, Any], where
 def walking_params(cfg, params):
     """The walking controller's Params with a WalkingControllerConfig's preset, parameter file and fields applied."""
     schema = controller_schema("walking")
-    params = apply_overrides(params, schema, preset_overrides(cfg.preset, "key 'controller.preset'"),
-                             f"preset {cfg.preset!r}")
-    if cfg.params_file:
-        params = apply_overrides(params, schema, read_params_file(cfg.params_file), str(cfg.params_file))
+    params = apply_overrides(params, schema, *preset_and_file(cfg.preset, cfg.params_file, "key 'controller.preset'"))
     fields = {k: getattr(cfg, k) for k in schema.fields}
     return apply_overrides(params, schema, fields, "controller")
 
@@ -123,4 +131,4 @@ def make_controller(cfg, m) -> ControllerSpec:
 
 
 __all__ = ["make_controller", "make_stand", "make_walking", "walking_params", "apply_overrides",
-           "read_params_file", "preset_overrides", "CONTROLLERS"]
+           "read_params_file", "preset_overrides", "preset_and_file", "CONTROLLERS"]
