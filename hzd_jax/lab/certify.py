@@ -360,15 +360,17 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
                 add(pt, cmd, side, impact_after=M)
             for dm in ((-1, 1) if timed else ()):
                 add(pts[0], cmd, side, impact_after=M + dm)
+            for pt in (pts[1:] if timed else ()):  # the plain closed loop: where the guard really crosses
+                add(pt, cmd, side)
             jobs.append((g, side, ch, pts, z_next, timed))
     count = {}
     for g, _, _, pts, _, timed in jobs:
-        count[g] = count.get(g, 0) + 1 + len(pts) + (2 if timed else 0)
+        count[g] = count.get(g, 0) + _rows(len(pts), timed)
     cols, ex = runner.run(ONE_STEP_SECONDS, starts, params, cmds)
     charts = {(g, side): ch for g, side, ch, _, _, _ in jobs}
     per, row = {}, 0
     for g, side, ch, pts, z_next, timed in jobs:
-        n_rows = 1 + len(pts) + (2 if timed else 0)
+        n_rows = _rows(len(pts), timed)
         sl = slice(row, row + n_rows)
         row += n_rows
         # outputs in the chart of the next section of the stride: left step -> right chart, right step -> the
@@ -380,34 +382,53 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
         tau = np.asarray(ex["cap_tau"][sl, 0], float)
         c_in = np.array([ch.coords(*p)[0] for p in pts[1:]])
         ref, _ = nxt.coords(z_next["q"], z_next["qd"], z_next["c"])
-        P = slice(2, 1 + len(pts))  # the perturbed rollouts
+        P = slice(2, 1 + len(pts))  # the perturbed rollouts, impact forced at M
+        F = 1 + len(pts)  # the two with the impact forced at M -/+ 1, then the plain closed loop's
         J_fixed = jacobian(c_in, c_out[P])
         n = J_fixed.shape[1]
+        d = dict(J_fixed=J_fixed, J_plain=None, dtau_forced=np.zeros(n), timing_events=1.0)
         if timed:
-            dtau = jacobian(c_in, tau[P, None])[0]
-            J = timing_jacobian(J_fixed, dtau, c_out[-2], c_out[-1])
+            U = slice(F + 2, n_rows)
+            # the guard crossing's continuous time [control steps] where the perturbed closed loop really
+            # crosses (interpolated between the two control steps around its own impact)
+            t_cross = (ex["cap_k"][U, 0] - SECTION_STEPS + tau[U]).astype(float)
+            dtau = jacobian(c_in, t_cross[:, None])[0]
+            J = timing_jacobian(J_fixed, dtau, c_out[F], c_out[F + 1])
+            d.update(J_plain=jacobian(c_in, c_out[U]), dtau_forced=jacobian(c_in, tau[P, None])[0],
+                     timing_events=float(np.mean(ex["cap_event"][U, 0])),
+                     dz_dM=0.5 * (c_out[F + 1] - c_out[F]))
         else:
             dtau, J = np.zeros(n), J_fixed
-        per[(g, side)] = dict(ok=bool(ok.all()), J=J, J_fixed=J_fixed, dtau=dtau,
-                              leak=float(max(lk for _, lk in outs[2:])),
+        per[(g, side)] = dict(ok=bool(ok.all()), J=J, dtau=dtau, leak=float(max(lk for _, lk in outs[2:F])),
+                              leaks=np.array([lk for _, lk in outs]),
                               restart=float(np.linalg.norm(c_out[0] - ref)),
-                              forced=float(np.linalg.norm(c_out[1] - ref)), events=float(timed))
+                              forced=float(np.linalg.norm(c_out[1] - ref)), events=float(timed), **d)
     out = []
     for g, (secs, _) in enumerate(orbits):
         L, R = per[(g, "left")], per[(g, "right")]
         n = L["J"].shape[1]
         sp = stride_spectrum(L["J"][:n], R["J"][:n])
         sp_fixed = stride_spectrum(L["J_fixed"][:n], R["J_fixed"][:n])
+        plain = L["J_plain"] is not None and R["J_plain"] is not None
+        sp_plain = stride_spectrum(L["J_plain"][:n], R["J_plain"][:n]) if plain else {"spectral_radius": np.nan}
         fp, _ = charts[(g, "left")].coords(secs[2]["q"], secs[2]["qd"], secs[2]["c"])
         out.append({"spectral_radius": sp["spectral_radius"], "eigenvalues": sp["eigenvalues"],
                     "spectral_radius_fixed_timing": sp_fixed["spectral_radius"],
+                    "spectral_radius_plain": sp_plain["spectral_radius"],
+                    "timing_events": min(L["timing_events"], R["timing_events"]),
                     "valid": L["ok"] and R["ok"], "leak": max(L["leak"], R["leak"]),
                     "restart_residual": max(L["restart"], R["restart"]),
                     "forced_restart_residual": max(L["forced"], R["forced"]),
                     "fixed_point_residual": float(np.linalg.norm(fp)),
                     "guard_events": 0.5 * (L["events"] + R["events"]), "dim": n, "rollouts": count[g],
-                    "J_left": L["J"], "J_right": R["J"]})
+                    "J_left": L["J"], "J_right": R["J"], "steps": {"left": L, "right": R}})
     return out
+
+
+def _rows(n_pts: int, timed: bool) -> int:
+    """One-step rollouts per step of `stability`: the unforced restart, the n_pts forced at M (nominal and
+    perturbed), and for a guard impact two forced at M -/+ 1 and the n_pts - 1 perturbed unforced."""
+    return 1 + n_pts + ((2 + n_pts - 1) if timed else 0)
 
 
 def sections_of(cl: dict) -> list:
