@@ -53,7 +53,8 @@ def library_file_summary(path: str | Path, model_hash: str | None = None) -> dic
 CERT_ROWS = (("stat_dynamics_residual_mujoco", "id_residual_nodes", ".1e"), ("cert_id_residual_coef", "id_residual_coef", ".1e"),
              ("cert_smooth_deviation", "smooth_deviation", ".2f"), ("cert_velocity_error", "velocity_error [m/s]", ".3f"),
              ("cert_output_rms", "output_rms", ".4f"), ("cert_tau_peak", "tau_peak [N m]", ".0f"),
-             ("cert_spectral_radius", "spectral_radius", ".3f"))
+             ("cert_spectral_radius", "spectral_radius", ".3f"),
+             ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing", ".3f"))
 
 
 def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
@@ -82,8 +83,11 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
     if "cert_spectral_radius" in arrays:
         rho = np.asarray(arrays["cert_spectral_radius"], float)
         done = solved & np.isfinite(rho)
+        va = np.asarray(arrays["cert_stability_valid"], float) if "cert_stability_valid" in arrays else None
         cert["stability"] = {"checked": int(done.sum()), "stable": int((rho[done] < 1).sum()),
                              "max_spectral_radius": float(rho[done].max()) if done.any() else None,
+                             "valid": None if va is None else int((va[done] == 1).sum()),
+                             "stable_valid": None if va is None else int(((rho < 1) & (va == 1))[done].sum()),
                              "mujoco_check": (cm.get("stability") or {}).get("mujoco_check")}
     if cm.get("off_grid"):
         cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",
@@ -144,7 +148,9 @@ def format_summary(s: dict) -> str:
     if cert.get("stability"):
         c = cert["stability"]
         lines.append(f"  stability: spectral radius < 1 for {c['stable']}/{c['checked']}, max "
-                     f"{f(c.get('max_spectral_radius'), '.3f')}")
+                     f"{f(c.get('max_spectral_radius'), '.3f')}"
+                     + ("" if c.get("valid") is None else
+                        f"; linearization valid for {c['valid']}/{c['checked']} ({c['stable_valid']} of them < 1)"))
     if cert.get("off_grid"):
         c = cert["off_grid"]
         lines.append(f"  off grid: {c['walked']}/{c['commands']} random commands walk {f(c.get('seconds'), 'g')} s within "

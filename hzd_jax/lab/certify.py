@@ -56,6 +56,11 @@ SECTION_STEPS = 40
 #: (a float32-rounding change of a section state moves the next one by ~5e-3 through the touch-down; at 1e-3
 #: the Jacobian was noise: MuJoCo C spectral radius 0.99 against MJX 1.08, top eigenvector not reproduced).
 EPS = 1e-2
+#: Validity of a stride-map certificate (cert_stability_valid): the largest leak of a perturbed image out of the
+#: reduced coordinates, the unforced restart residual and the fixed-point residual (reduced coordinates).
+LEAK_MAX = 0.25
+RESTART_MAX = 0.02
+FIXED_POINT_MAX = 0.1
 
 
 class CertifyError(ValueError):
@@ -431,6 +436,14 @@ def _rows(n_pts: int, timed: bool) -> int:
     return 1 + n_pts + ((2 + n_pts - 1) if timed else 0)
 
 
+def trusted(s: dict) -> bool:
+    """Whether a `stability` result's linearization is trusted: its rollouts valid, every perturbed closed loop's
+    impact from the guard (a crossing time to differentiate), leak <= LEAK_MAX, restart residual <= RESTART_MAX
+    and fixed-point residual <= FIXED_POINT_MAX."""
+    return bool(s["valid"] and s["timing_events"] == 1.0 and s["leak"] <= LEAK_MAX
+                and s["restart_residual"] <= RESTART_MAX and s["fixed_point_residual"] <= FIXED_POINT_MAX)
+
+
 def sections_of(cl: dict) -> list:
     """The recorded section states of each gait of a closed_loop result: per gait a list of dicts q (23,),
     qd (22,), c (6,) (v_bar_{k-1}, v_mean, v_int), k (control step), event (the impact before it came from
@@ -615,8 +628,13 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         for k, s in zip(ok, st):
             rho[k] = s["spectral_radius"] if s["valid"] else np.nan
         put("cert_spectral_radius", rho)
+        valid = np.full(len(cells), np.nan)
+        for k, s in zip(ok, st):
+            valid[k] = float(trusted(s))
+        put("cert_stability_valid", valid)
         for name, key in (("cert_fixed_point_residual", "fixed_point_residual"), ("cert_poincare_leak", "leak"),
-                          ("cert_restart_residual", "restart_residual")):
+                          ("cert_restart_residual", "restart_residual"),
+                          ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing")):
             v = np.full(len(cells), np.nan)
             for k, s in zip(ok, st):
                 v[k] = s[key]
@@ -628,6 +646,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
             "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
             "eps": eps, "rollouts": int(sum(s["rollouts"] for s in st)), "wall_seconds": time.perf_counter() - t1,
             "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
+            "valid": int(np.nansum(valid)), "stable_valid": int(np.sum((rho < 1) & (valid == 1))),
+            "validity": {"leak_max": LEAK_MAX, "restart_max": RESTART_MAX, "fixed_point_max": FIXED_POINT_MAX},
             "worst": _cell_speed(cells, rho, vx, vy),
             "eigenvalues": {f"{vx[cells[k][0]]:+.2f},{vy[cells[k][1]]:+.2f}": s["eigenvalues"] for k, s in zip(ok, st)},
             "guard_events": float(np.mean([s["guard_events"] for s in st])) if st else None,
@@ -723,5 +743,5 @@ def mujoco_check(library, cells, commands, starts, seconds, ok, st, k: int, eps,
 
 
 __all__ = ["certify", "SectionController", "SectionParams", "Runner", "closed_loop", "stability", "sections_of",
-           "coefficient_residual", "off_grid_check", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
+           "coefficient_residual", "off_grid_check", "trusted", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
            "VELOCITY_TOLERANCE", "STAGES"]
