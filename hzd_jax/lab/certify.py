@@ -21,7 +21,8 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     an impact, near its end, recorded on the control grid with the controller's memory (a restart
     from one reproduces the run: cert_restart_residual). Per step: an unforced restart, the nominal
     and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, two
-    with it one step earlier / later (the timing term); all of all gaits in one batched call (chunked).
+    with it one step earlier / later and the 2 x 36 unforced (the timing term); all of all gaits in one
+    batched call (chunked). cert_stability_valid flags a linearization that is not trusted (`trusted`).
   - off_grid (`off_grid=N`): N random commands uniform in the grid's box, each walked for `seconds`
     from the nearest gait's initial state in one batched run: survived and velocity error.
 With engine="mujoco" the same rollouts run one by one in MuJoCo C (the independent oracle; used by
@@ -337,8 +338,9 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
     closed loop's section states of one gait (`sections_of`: a left-stance one, the next right-stance one,
     the next left-stance one). Per step (left, right): an unforced restart (the restart residual), the
     nominal and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, and
-    (for a step ended by the guard) two with it forced one step earlier / later (hzd_jax.lab.poincare's
-    timing term), all of all orbits in one batched call. dims < 36 restricts the differences to the
+    (for a step ended by the guard) two with it forced one step earlier / later and the 2 x 36 perturbed
+    ones unforced (their guard crossing times: hzd_jax.lab.poincare's timing term), all of all orbits in
+    one batched call. dims < 36 restricts the differences to the
     first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
     from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum, timing_jacobian
 

@@ -21,7 +21,9 @@ enough, so the map is piecewise smooth with jumps of one control period. Each on
 J = J_M + dz'/dM (x) dtau/dz (`timing_jacobian`): J_M with the impact forced at the nominal control
 step M (the time fallback set to it, the foot-height guard off), plus the effect of moving the impact
 by the guard crossing's continuous time tau (the guard interpolated between the two control steps
-around the impact, a smooth function of the state); dz'/dM from two more rollouts with the impact
+around the impact, a smooth function of the state), its gradient from the plain closed loop's
+perturbed rollouts, each at its own crossing (in a rollout with the impact forced at M the guard is
+read off its crossing, in contact, where it is flat); dz'/dM from two more rollouts with the impact
 forced one step earlier and one step later. This is the map the closed loop follows on average,
 with a bounded jitter of one control period that the differences never straddle.
 
