@@ -370,3 +370,33 @@ def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
     (chk,) = r["certificates"]["stability"]["mujoco_check"]
     assert chk["mujoco"] is not None and chk["mujoco"] < 1.0
     assert abs(chk["mujoco"] - chk["mjx"]) < MJX_TOLERANCE
+
+
+#: |stride-map spectral radius - the plain closed loop's per-stride decay| on a gait off (0.5, 0) (measured on
+#: (-0.2, 0.2): 0.73 against 0.65 / 0.76 at perturbation sizes 0.02 / 0.005; the old timing term gave 5.9)
+ORACLE_TOLERANCE = 0.15
+
+
+@pytest.mark.slow
+def test_stride_map_radius_agrees_with_perturbation_decay_off_the_validated_gait(tmp_path):
+    """MJX, the shipped library's (-0.2, 0.2) gait (lateral and backward): the certificate's spectral radius equals
+    the decay per stride of random perturbations of the plain closed loop (the oracle) within ORACLE_TOLERANCE,
+    and its linearization is flagged valid."""
+    import shutil
+
+    from hzd_jax.gaitlib.record import load_library_arrays
+    from hzd_jax.lab.certify import Runner, _start, closed_loop, perturbation_decay, sections_of, stability, trusted
+
+    p = tmp_path / "lib.npz"
+    shutil.copy(ROOT / "gaits" / "cassie_library.npz", p)
+    arrays, _ = load_library_arrays(p)
+    cell = (int(np.argmin(np.abs(arrays["vx_axis"] + 0.2))), int(np.argmin(np.abs(arrays["vy_axis"] - 0.2))))
+    cmd = np.array([-0.2, 0.2])
+    r = Runner(str(p), "mjx", chunk=512)
+    cl = closed_loop(r, [cell], cmd[None], [_start(arrays, *cell, r.m.nq)], 6.0)
+    assert cl["survived"][0]
+    secs = sections_of(cl)[0]
+    (s,) = stability(r, [(secs, cmd)])
+    assert trusted(s), s
+    d = perturbation_decay(Runner(str(p), "mjx", chunk=512, n_caps=13), secs[0], cmd, scale=0.02, n_dirs=4)
+    assert d["ok"] and abs(s["spectral_radius"] - d["rate"]) < ORACLE_TOLERANCE, (s["spectral_radius"], d["rate"])
