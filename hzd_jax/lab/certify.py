@@ -21,7 +21,8 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     an impact, near its end, recorded on the control grid with the controller's memory (a restart
     from one reproduces the run: cert_restart_residual). Per step: an unforced restart, the nominal
     and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, two
-    with it one step earlier / later (the timing term); all of all gaits in one batched call (chunked).
+    with it one step earlier / later and the 2 x 36 unforced (the timing term); all of all gaits in one
+    batched call (chunked). cert_stability_valid flags a linearization that is not trusted (`trusted`).
   - off_grid (`off_grid=N`): N random commands uniform in the grid's box, each walked for `seconds`
     from the nearest gait's initial state in one batched run: survived and velocity error.
 With engine="mujoco" the same rollouts run one by one in MuJoCo C (the independent oracle; used by
@@ -56,6 +57,11 @@ SECTION_STEPS = 40
 #: (a float32-rounding change of a section state moves the next one by ~5e-3 through the touch-down; at 1e-3
 #: the Jacobian was noise: MuJoCo C spectral radius 0.99 against MJX 1.08, top eigenvector not reproduced).
 EPS = 1e-2
+#: Validity of a stride-map certificate (cert_stability_valid): the largest leak of a perturbed image out of the
+#: reduced coordinates, the unforced restart residual and the fixed-point residual (reduced coordinates).
+LEAK_MAX = 0.25
+RESTART_MAX = 0.02
+FIXED_POINT_MAX = 0.1
 
 
 class CertifyError(ValueError):
@@ -332,8 +338,9 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
     closed loop's section states of one gait (`sections_of`: a left-stance one, the next right-stance one,
     the next left-stance one). Per step (left, right): an unforced restart (the restart residual), the
     nominal and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, and
-    (for a step ended by the guard) two with it forced one step earlier / later (hzd_jax.lab.poincare's
-    timing term), all of all orbits in one batched call. dims < 36 restricts the differences to the
+    (for a step ended by the guard) two with it forced one step earlier / later and the 2 x 36 perturbed
+    ones unforced (their guard crossing times: hzd_jax.lab.poincare's timing term), all of all orbits in
+    one batched call. dims < 36 restricts the differences to the
     first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
     from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum, timing_jacobian
 
@@ -360,15 +367,17 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
                 add(pt, cmd, side, impact_after=M)
             for dm in ((-1, 1) if timed else ()):
                 add(pts[0], cmd, side, impact_after=M + dm)
+            for pt in (pts[1:] if timed else ()):  # the plain closed loop: where the guard really crosses
+                add(pt, cmd, side)
             jobs.append((g, side, ch, pts, z_next, timed))
     count = {}
     for g, _, _, pts, _, timed in jobs:
-        count[g] = count.get(g, 0) + 1 + len(pts) + (2 if timed else 0)
+        count[g] = count.get(g, 0) + _rows(len(pts), timed)
     cols, ex = runner.run(ONE_STEP_SECONDS, starts, params, cmds)
     charts = {(g, side): ch for g, side, ch, _, _, _ in jobs}
     per, row = {}, 0
     for g, side, ch, pts, z_next, timed in jobs:
-        n_rows = 1 + len(pts) + (2 if timed else 0)
+        n_rows = _rows(len(pts), timed)
         sl = slice(row, row + n_rows)
         row += n_rows
         # outputs in the chart of the next section of the stride: left step -> right chart, right step -> the
@@ -380,34 +389,61 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
         tau = np.asarray(ex["cap_tau"][sl, 0], float)
         c_in = np.array([ch.coords(*p)[0] for p in pts[1:]])
         ref, _ = nxt.coords(z_next["q"], z_next["qd"], z_next["c"])
-        P = slice(2, 1 + len(pts))  # the perturbed rollouts
+        P = slice(2, 1 + len(pts))  # the perturbed rollouts, impact forced at M
+        F = 1 + len(pts)  # the two with the impact forced at M -/+ 1, then the plain closed loop's
         J_fixed = jacobian(c_in, c_out[P])
         n = J_fixed.shape[1]
+        d = dict(J_fixed=J_fixed, J_plain=None, dtau_forced=np.zeros(n), timing_events=1.0)
         if timed:
-            dtau = jacobian(c_in, tau[P, None])[0]
-            J = timing_jacobian(J_fixed, dtau, c_out[-2], c_out[-1])
+            U = slice(F + 2, n_rows)
+            # the guard crossing's continuous time [control steps] where the perturbed closed loop really
+            # crosses (interpolated between the two control steps around its own impact)
+            t_cross = (ex["cap_k"][U, 0] - SECTION_STEPS + tau[U]).astype(float)
+            dtau = jacobian(c_in, t_cross[:, None])[0]
+            J = timing_jacobian(J_fixed, dtau, c_out[F], c_out[F + 1])
+            d.update(J_plain=jacobian(c_in, c_out[U]), dtau_forced=jacobian(c_in, tau[P, None])[0],
+                     timing_events=float(np.mean(ex["cap_event"][U, 0])),
+                     dz_dM=0.5 * (c_out[F + 1] - c_out[F]))
         else:
             dtau, J = np.zeros(n), J_fixed
-        per[(g, side)] = dict(ok=bool(ok.all()), J=J, J_fixed=J_fixed, dtau=dtau,
-                              leak=float(max(lk for _, lk in outs[2:])),
+        per[(g, side)] = dict(ok=bool(ok.all()), J=J, dtau=dtau, leak=float(max(lk for _, lk in outs[2:F])),
+                              leaks=np.array([lk for _, lk in outs]),
                               restart=float(np.linalg.norm(c_out[0] - ref)),
-                              forced=float(np.linalg.norm(c_out[1] - ref)), events=float(timed))
+                              forced=float(np.linalg.norm(c_out[1] - ref)), events=float(timed), **d)
     out = []
     for g, (secs, _) in enumerate(orbits):
         L, R = per[(g, "left")], per[(g, "right")]
         n = L["J"].shape[1]
         sp = stride_spectrum(L["J"][:n], R["J"][:n])
         sp_fixed = stride_spectrum(L["J_fixed"][:n], R["J_fixed"][:n])
+        plain = L["J_plain"] is not None and R["J_plain"] is not None
+        sp_plain = stride_spectrum(L["J_plain"][:n], R["J_plain"][:n]) if plain else {"spectral_radius": np.nan}
         fp, _ = charts[(g, "left")].coords(secs[2]["q"], secs[2]["qd"], secs[2]["c"])
         out.append({"spectral_radius": sp["spectral_radius"], "eigenvalues": sp["eigenvalues"],
                     "spectral_radius_fixed_timing": sp_fixed["spectral_radius"],
+                    "spectral_radius_plain": sp_plain["spectral_radius"],
+                    "timing_events": min(L["timing_events"], R["timing_events"]),
                     "valid": L["ok"] and R["ok"], "leak": max(L["leak"], R["leak"]),
                     "restart_residual": max(L["restart"], R["restart"]),
                     "forced_restart_residual": max(L["forced"], R["forced"]),
                     "fixed_point_residual": float(np.linalg.norm(fp)),
                     "guard_events": 0.5 * (L["events"] + R["events"]), "dim": n, "rollouts": count[g],
-                    "J_left": L["J"], "J_right": R["J"]})
+                    "J_left": L["J"], "J_right": R["J"], "steps": {"left": L, "right": R}})
     return out
+
+
+def _rows(n_pts: int, timed: bool) -> int:
+    """One-step rollouts per step of `stability`: the unforced restart, the n_pts forced at M (nominal and
+    perturbed), and for a guard impact two forced at M -/+ 1 and the n_pts - 1 perturbed unforced."""
+    return 1 + n_pts + ((2 + n_pts - 1) if timed else 0)
+
+
+def trusted(s: dict) -> bool:
+    """Whether a `stability` result's linearization is trusted: its rollouts valid, every perturbed closed loop's
+    impact from the guard (a crossing time to differentiate), leak <= LEAK_MAX, restart residual <= RESTART_MAX
+    and fixed-point residual <= FIXED_POINT_MAX."""
+    return bool(s["valid"] and s["timing_events"] == 1.0 and s["leak"] <= LEAK_MAX
+                and s["restart_residual"] <= RESTART_MAX and s["fixed_point_residual"] <= FIXED_POINT_MAX)
 
 
 def sections_of(cl: dict) -> list:
@@ -594,8 +630,13 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         for k, s in zip(ok, st):
             rho[k] = s["spectral_radius"] if s["valid"] else np.nan
         put("cert_spectral_radius", rho)
+        valid = np.full(len(cells), np.nan)
+        for k, s in zip(ok, st):
+            valid[k] = float(trusted(s))
+        put("cert_stability_valid", valid)
         for name, key in (("cert_fixed_point_residual", "fixed_point_residual"), ("cert_poincare_leak", "leak"),
-                          ("cert_restart_residual", "restart_residual")):
+                          ("cert_restart_residual", "restart_residual"),
+                          ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing")):
             v = np.full(len(cells), np.nan)
             for k, s in zip(ok, st):
                 v[k] = s[key]
@@ -607,6 +648,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
             "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
             "eps": eps, "rollouts": int(sum(s["rollouts"] for s in st)), "wall_seconds": time.perf_counter() - t1,
             "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
+            "valid": int(np.nansum(valid)), "stable_valid": int(np.sum((rho < 1) & (valid == 1))),
+            "validity": {"leak_max": LEAK_MAX, "restart_max": RESTART_MAX, "fixed_point_max": FIXED_POINT_MAX},
             "worst": _cell_speed(cells, rho, vx, vy),
             "eigenvalues": {f"{vx[cells[k][0]]:+.2f},{vy[cells[k][1]]:+.2f}": s["eigenvalues"] for k, s in zip(ok, st)},
             "guard_events": float(np.mean([s["guard_events"] for s in st])) if st else None,
@@ -702,5 +745,5 @@ def mujoco_check(library, cells, commands, starts, seconds, ok, st, k: int, eps,
 
 
 __all__ = ["certify", "SectionController", "SectionParams", "Runner", "closed_loop", "stability", "sections_of",
-           "coefficient_residual", "off_grid_check", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
+           "coefficient_residual", "off_grid_check", "trusted", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
            "VELOCITY_TOLERANCE", "STAGES"]
