@@ -169,7 +169,7 @@ def _pytree(cls):
 #: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
                  **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
-                                            "command_rate", "command_ff")}}
+                                            "command_rate", "command_ff", "step_rate_weight")}}
 ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")}})
 
 
@@ -223,6 +223,10 @@ class Params:
     step_rate_gain: () k_r [s/m]: the phase runs at rate r = 1 + clip(k_r max(|v~ - v^d| - step_rate_dead, 0),
         0, step_rate_max - 1) per nominal step time (a large velocity error ends the step early); 0 (default): off
     step_rate_dead: () dead band of |v~ - v^d| [m/s]; step_rate_max: () largest phase rate [-]
+    step_rate_weight: (2,) w (x, y): the error the step rate reacts to is |w * (v~ - v^d)| (per axis);
+        default (1, 1): the 2-norm; (1, 0): sagittal only
+    step_rate_backward: () b in [0, 1]: a forward sagittal error (v~_x > v^d_x) counts (1 - b) times, a
+        backward one fully; 0 (default): both fully; 1: only a backward error ends the step early
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -259,6 +263,8 @@ class Params:
     step_rate_gain: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "s/m"})
     step_rate_dead: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m/s"})
     step_rate_max: jax.Array = dataclasses.field(metadata={"range": (1, 3), "unit": "-"})
+    step_rate_weight: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "-"})
+    step_rate_backward: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -273,7 +279,8 @@ class Params:
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
                    fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0),
-                   step_rate_gain=a(0.0), step_rate_dead=a(0.1), step_rate_max=a(2.0))
+                   step_rate_gain=a(0.0), step_rate_dead=a(0.1), step_rate_max=a(2.0),
+                   step_rate_weight=a((1.0, 1.0)), step_rate_backward=a(0.0))
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -481,7 +488,7 @@ class WalkingController:
         yd, dyd_dtau = self.desired_outputs(gait, stance_right, tau, delta)
         y = kin.y - yd
         # step-time adaptation (step_rate_gain 0: off, rate 1 and t_impact unchanged bit for bit)
-        speed_err = jnp.sqrt(jnp.sum((v_tilde - vd) ** 2))
+        speed_err = step_rate_error(v_tilde - vd, params.step_rate_weight, params.step_rate_backward)
         rate_on = params.step_rate_gain > 0.0
         phase_rate = 1.0 + jnp.clip(params.step_rate_gain * jnp.maximum(speed_err - params.step_rate_dead, 0.0),
                                     0.0, jnp.maximum(params.step_rate_max - 1.0, 0.0))
@@ -627,6 +634,15 @@ def reduced_model_offset(dx, dv, dv_cmd, t_left, step_time, z0, gain):
     return (dv_T * (c - 1.0 + gain) - gain * dv_cmd) / (omega * s)
 
 
+def step_rate_error(err, weight, backward):
+    """The velocity error [m/s] the step rate reacts to (Params.step_rate_gain), from err = v~ - v^d (2,)
+    (stance-sole yaw frame): |(w_x e_x', w_y e_y)|, with e_x' = e_x for a backward error (e_x < 0) and
+    (1 - b) e_x for a forward one. w (1, 1), b 0: the 2-norm |v~ - v^d|."""
+    ex = jnp.where(err[0] < 0.0, err[0], (1.0 - backward) * err[0])
+    e = weight * jnp.stack([ex, err[1]])
+    return jnp.sqrt(jnp.sum(e * e))
+
+
 __all__ = ["WalkingController", "Params", "PRESETS", "PRESET_SOURCES", "ELEMENT_NAMES", "Obs", "CtrlState", "Info", "foot_placement",
-           "reduced_model_offset", "lip_predict",
+           "reduced_model_offset", "lip_predict", "step_rate_error",
            "PAPER_KP", "PAPER_KD", "CONTROL_DT"]
