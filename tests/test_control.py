@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hzd_jax.control.controller import Obs, Params, WalkingController, foot_placement
+from hzd_jax.control.controller import Obs, Params, WalkingController, foot_placement, step_rate_error
 from hzd_jax.control.nominal import NominalModel
 from hzd_jax.gaitlib.library import GaitLibrary
 from hzd_jax.gaitlib.record import COEF_SHAPES
@@ -205,6 +205,39 @@ def test_step_rate_adaptation(mj_model, nominal, setup):
     # the next step runs at the advanced phase
     _, _, info2 = step(on, s1, _obs(q, v, 0.051), lib)
     assert float(info2.tau) == pytest.approx((0.051 - float(s1.t_impact)) / ctl.step_time, rel=1e-5)
+
+
+def test_step_rate_error_per_axis(mj_model, nominal, setup):
+    """step_rate_error: |(w_x e_x', w_y e_y)| with e_x' = e_x backward (e_x < 0), (1 - b) e_x forward, against
+    hand-computed values; the defaults (1, 1), 0 give the 2-norm bit for bit; in the controller the phase rate
+    with weight (1, 0) follows the sagittal error of v~ - v^d alone."""
+    f = lambda e, w, b: float(step_rate_error(jnp.asarray(e, jnp.float32), jnp.asarray(w, jnp.float32),  # noqa: E731
+                                              jnp.asarray(b, jnp.float32)))
+    assert f([0.3, 0.4], [1, 1], 0) == pytest.approx(0.5)
+    assert f([0.3, 0.4], [1, 0], 0) == pytest.approx(0.3)
+    assert f([-0.3, 0.4], [1, 0], 1) == pytest.approx(0.3)   # backward: counted fully
+    assert f([0.3, 0.4], [1, 0], 1) == 0.0                   # forward: not counted
+    assert f([0.3, 0.4], [1, 1], 0.5) == pytest.approx(np.hypot(0.15, 0.4))
+    assert f([-0.2, 0.1], [2, 0.5], 0.5) == pytest.approx(np.hypot(0.4, 0.05))
+    rng = np.random.default_rng(0)
+    for e in rng.normal(0.0, 0.5, (20, 2)).astype(np.float32):
+        ej = jnp.asarray(e)
+        assert float(step_rate_error(ej, jnp.ones(2, jnp.float32), jnp.float32(0.0))) == float(jnp.sqrt(jnp.sum(ej ** 2)))
+    ctl, lib, step = setup
+    base = Params.default(nominal, command=(0.3, 0.0))
+    (q, v), = random_states(mj_model, 1, seed=5, spread=0.2)
+    cs = ctl.init(base, _obs(q, v, 0.0))
+    _, _, info0 = step(base, cs, _obs(q, v, 0.05), lib)
+    err = np.asarray(info0.v_tilde) - np.array([0.3, 0.0])
+    k = 0.5
+    for w, b, e in (((1.0, 0.0), 0.0, abs(err[0])), ((0.0, 1.0), 0.0, abs(err[1])),
+                    ((1.0, 1.0), 1.0, np.hypot(min(err[0], 0.0), err[1]))):
+        on = base.replace(step_rate_gain=jnp.float32(k), step_rate_dead=jnp.float32(0.0),
+                          step_rate_weight=jnp.asarray(w, jnp.float32), step_rate_backward=jnp.float32(b))
+        _, s1, _ = step(on, cs, _obs(q, v, 0.05), lib)
+        r = 1.0 + min(k * e, 1.0)
+        assert float(cs.t_impact) - float(s1.t_impact) == pytest.approx(ctl.control_dt * (r - 1.0), rel=1e-4, abs=1e-9)
+    assert min(abs(err[0]), abs(err[1])) > 0.05  # both axes are off, so the three weights give distinct rates
 
 
 def test_command_rate_limit(mj_model, nominal, setup):

@@ -208,3 +208,30 @@ def test_heel_cap_and_step_rate_survive_a_push_from_behind(walking, mj_model):
         result[name] = (bool(met.alive), float(met.fail_time))
     assert not result["robust"][0] and 3.0 < result["robust"][1] < 3.5, result
     assert result["option"][0], result
+
+
+@pytest.mark.slow
+def test_sagittal_backward_step_rate_survives_a_sideways_push(walking, mj_model):
+    """MuJoCo C, flat ground, vx 0: 150 N for 0.1 s from the right (90 deg, toward +y) at phase 0.1 after 3 s.
+    With the heel cap and the step rate on the 2-norm of v~ - v^d the lateral error ends the next step early and
+    its swing foot lands with the knee at its stop (measured: falls 0.38 s after the push); `robust_push` (the
+    step rate on the backward sagittal error only) walks on to 5 s."""
+    from hzd_jax.control.controller import PRESETS
+    from hzd_jax.lab.config import controller_schema
+    from hzd_jax.lab.controller import apply_overrides
+    from hzd_jax.sim import engine as eng
+
+    m = mj_model
+    ids = eng.scene_ids(m)
+    q0, qd0 = walking.initial_state(np.zeros(2))
+    setup = eng.make_setup(m, ids, 5.0, 1.0)
+    norm2 = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.0}
+    result = {}
+    for name, ov in (("2-norm", norm2), ("robust_push", PRESETS["robust_push"])):
+        params = apply_overrides(walking.params, controller_schema("walking"), ov, name)
+        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()),
+                                 push_force=(0.0, 150.0, 0.0), push_time=3.0, push_phase=0.1, push_duration=0.1)
+        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+        result[name] = (bool(met.alive), float(met.fail_time))
+    assert not result["2-norm"][0] and 3.0 < result["2-norm"][1] < 3.6, result
+    assert result["robust_push"][0], result
