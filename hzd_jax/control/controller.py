@@ -301,8 +301,9 @@ PRESETS: dict[str, dict[str, object]] = {
 PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0, "controller.ff_adapt_ref": -0.015,
                      "controller.command_rate[y]": 0.2}
 # robust plus the push options: heel-side foot cap, step rate on the backward sagittal error only
-PRESETS["robust_push"] = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.0,
-                          "controller.step_rate_weight[y]": 0.0, "controller.step_rate_backward": 1.0}
+PRESETS["robust_push"] = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.5,
+                          "controller.step_rate_max": 2.5, "controller.step_rate_weight[y]": 0.0,
+                          "controller.step_rate_backward": 1.0}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
@@ -316,9 +317,10 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                "config": "configs/walk_envelope_cpu.yaml (compared with hzd compare against paper and robust_cpu)",
                "code_version": "441256b (ff_adapt_gain), 35d0deb (ff_adapt_ref, command_rate[y])", "iteration": "-",
                "results": "docs/results.md#beyond-the-paper-what-each-mechanism-changed"},
-    "robust_push": {"command": "robust's values plus the push options chosen on configs/walk_push_cpu.yaml (issue 25)",
+    "robust_push": {"command": "robust's values plus the push options chosen on configs/walk_push_cpu.yaml (issue 25; "
+                               "step rate gain 1 -> 1.5 and max 2 -> 2.5: 81 -> 85/96, none lost)",
                     "config": "configs/walk_push_cpu.yaml, configs/walk_envelope_cpu.yaml (hzd compare against robust)",
-                    "code_version": "d830042 (options), b03610c (robust)", "iteration": "-",
+                    "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max)", "iteration": "-",
                     "results": "docs/results.md#pushes-in-every-direction-a-sagittal-backward-step-rate"},
 }
 
