@@ -251,7 +251,8 @@ def test_robust_preset_tracks_lateral_walking_in_mujoco(tmp_path):
 def test_sagittal_backward_step_rate_survives_a_sideways_push(walking, mj_model):
     """MuJoCo C, flat ground, vx 0: 150 N for 0.1 s from the right (90 deg, toward +y) at phase 0.1 after 3 s.
     With the heel cap and the step rate on the 2-norm of v~ - v^d the lateral error ends the next step early and
-    its swing foot lands with the knee at its stop (measured: falls 0.38 s after the push); `robust_push` (the
+    its swing foot lands with the knee at its stop (measured: falls 0.38 s after the push on the unreferenced `robust`,
+    1.5 s after it on the referenced one); `robust_push` (the
     step rate on the backward sagittal error only) walks on to 5 s."""
     from hzd_jax.control.controller import PRESETS
     from hzd_jax.lab.config import controller_schema
@@ -270,5 +271,5 @@ def test_sagittal_backward_step_rate_survives_a_sideways_push(walking, mj_model)
                                  push_force=(0.0, 150.0, 0.0), push_time=3.0, push_phase=0.1, push_duration=0.1)
         met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
         result[name] = (bool(met.alive), float(met.fail_time))
-    assert not result["2-norm"][0] and 3.0 < result["2-norm"][1] < 3.6, result
+    assert not result["2-norm"][0] and 3.0 < result["2-norm"][1] < 5.0, result
     assert result["robust_push"][0], result
