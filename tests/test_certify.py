@@ -238,7 +238,8 @@ def test_certificates_are_stored_kept_and_shown(tmp_path):
     load_library(out)  # the controller's loader ignores certificates
     s = library_file_summary(out)
     c = s["certificates"]
-    assert c["closed_loop"] == {"checked": 2, "survived": 1, "walked": 1, "velocity_tolerance": 0.05, "seconds": 20.0}
+    assert c["closed_loop"] == {"checked": 2, "survived": 1, "walked": 1, "velocity_tolerance": 0.05, "seconds": 20.0,
+                                "controller": "preset paper"}  # a file without the controller record: paper
     assert c["stability"]["checked"] == 1 and c["stability"]["max_spectral_radius"] == 0.4
     assert s["gaits"][0]["spectral_radius"] == 0.4 and s["gaits"][1]["velocity_error"] is None
     txt = format_summary(s)
@@ -256,6 +257,25 @@ def test_certify_rejects_bad_options(tmp_path):
         certify(tmp_path / "missing.npz", only=("nlp", "walk"))
     with pytest.raises(CertifyError, match="--gaits"):
         certify(_library(tmp_path), only=("nlp",), gaits=0)
+
+
+def test_certify_walks_the_named_controller(tmp_path):
+    """The closed loop runs the preset with the parameter file on top (as hzd walk does); a bad name is one error
+    naming the option."""
+    from hzd_jax.control.controller import PRESETS
+    from hzd_jax.errors import ConfigError
+    from hzd_jax.lab.certify import Runner, certify
+
+    p = _lib_file()
+    assert float(Runner(str(p)).spec.params.step_rate_gain) == 0.0
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({"params": {"controller.fp_model[y]": 0.5}}))
+    r = Runner(str(p), preset="robust_push", params_file=str(f))
+    assert float(r.spec.params.step_rate_gain) == PRESETS["robust_push"]["controller.step_rate_gain"] == 1.5
+    assert np.asarray(r.spec.params.fp_model).tolist() == [0.0, 0.5]
+    assert float(r.params([0.5, 0.0]).inner.step_rate_gain) == 1.5
+    with pytest.raises(ConfigError, match="--preset: unknown preset 'nope'"):
+        certify(p, only=("closed_loop",), preset="nope")
 
 
 # ----------------------------------------------------------------------------- rollouts (slow)

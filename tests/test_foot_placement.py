@@ -117,3 +117,26 @@ def test_bounds_hold(mj_model, setup):
                 hit_limit += int(np.any(np.isclose(np.abs(d), [0.25, 0.2])))
                 hit_inward += int(np.isclose(side * d[1], -0.03))
     assert hit_limit > 0 and hit_inward > 0  # both bounds were active somewhere (the test can fail)
+
+
+def test_speed_ramp_blends_between_the_paper_regulator_and_the_full_weight(mj_model, setup):
+    """fp_model_speed (v_lo, v_hi): below v_lo the step is fp_model 0's bit for bit, above v_hi the unramped
+    blend's, in between Delta is the blend with w scaled by (|v^d_x| - v_lo) / (v_hi - v_lo) (Delta is linear in w)."""
+    nominal, ctl, lib, step = setup
+    f = jnp.float32
+    ramp = jnp.asarray([0.6, 1.0], f)
+    for vx, frac in ((0.3, 0.0), (-0.5, 0.0), (1.1, 1.0), (-1.0, 1.0), (0.7, 0.25), (-0.9, 0.75)):
+        paper = Params.default(nominal, command=(vx, 0.1)).replace(  # no bound active: Delta linear in w
+            fp_limit=jnp.asarray([10.0, 10.0], f), fp_inward_limit=jnp.asarray(10.0, f))
+        full = paper.replace(fp_model=jnp.asarray([0.0, 0.5], f))
+        ramped = full.replace(fp_model_speed=ramp)
+        q, v = _states(mj_model)[0]
+        cs = ctl.init(paper, _obs(q, v, 0.0), v_last=(vx - 0.1, 0.05))
+        outs = [step(p, cs, _obs(q, v, 0.12), lib) for p in (paper, full, ramped)]
+        d0, d1, dr = (np.asarray(o[2].delta, float) for o in outs)
+        assert abs(d1[1] - d0[1]) > 1e-3  # the blend moves the foot here (the test can fail)
+        if frac in (0.0, 1.0):
+            for a, b in zip(jax.tree_util.tree_leaves(outs[2]), jax.tree_util.tree_leaves(outs[0 if frac == 0 else 1])):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        else:
+            np.testing.assert_allclose(dr, d0 + frac * (d1 - d0), atol=2e-6)

@@ -112,11 +112,13 @@ def _cmd_certify(args) -> int:
     only = tuple(x.strip() for x in args.only.split(",") if x.strip()) if args.only else ("nlp", "closed_loop", "stability")
     argv = ["hzd", "gaits", "certify", args.library] + [x for k, v in (
         ("--out", args.out), ("--only", args.only), ("--gaits", args.gaits), ("--seconds", args.seconds),
-        ("--off-grid", args.off_grid or None), ("--check-mujoco", args.check_mujoco or None), ("--engine", args.engine))
+        ("--off-grid", args.off_grid or None), ("--check-mujoco", args.check_mujoco or None), ("--engine", args.engine),
+        ("--preset", None if args.preset == "paper" else args.preset), ("--params", args.params))
         if v is not None for x in (k, str(v))]
     r = certify(args.library, out=args.out, only=only, gaits=args.gaits, seconds=args.seconds, off_grid=args.off_grid,
                 engine=args.engine, chunk=args.chunk, check_mujoco=args.check_mujoco, eps=args.eps,
-                progress=lambda m: print(m, file=sys.stderr, flush=True), command=shlex.join(argv))
+                progress=lambda m: print(m, file=sys.stderr, flush=True), command=shlex.join(argv),
+                preset=args.preset, params_file=args.params)
     s = library_file_summary(r["out"])
     r["summary"] = {k: s[k] for k in ("smoothness", "certificates")}
     emit(r, args.json, format_summary(s) + f"\nwrote {r['out']} ({r['wall_seconds']:.0f} s)")
@@ -193,6 +195,9 @@ def register(subparsers) -> None:
     a.add_argument("--chunk", type=int, default=4096, help="MJX robots per batched call")
     a.add_argument("--eps", type=float, default=1e-2, help="finite-difference step of the Poincare map (positions; "
                    "velocities 5x)")
+    a.add_argument("--preset", default="paper", help="the walking controller's named parameter set "
+                   "(hzd_jax.control.controller.PRESETS; default paper)")
+    a.add_argument("--params", default=None, help="parameter file applied on top of the preset (JSON {\"params\": ...})")
     a.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     a.set_defaults(func=_cmd_certify)
 

@@ -43,7 +43,10 @@ One control step:
     gait's own placement after which the linear inverted pendulum's velocity deviation from the gait at the end
     of the next step is dv_T + gain (v^d - v_bar_{k-1} - dv_T), dv_T the deviation predicted at touch-down
     (gain 1: deadbeat; zero without a deviation, so the nominal gait is unchanged); then |Delta| <= fp_limit and the swing foot
-    moves inward by at most fp_inward_limit (no leg crossing).
+    moves inward by at most fp_inward_limit (no leg crossing). With fp_model_speed (v_lo, v_hi), v_lo < v_hi, w ramps
+    linearly from 0 at |v^d_x| <= v_lo to its value at |v^d_x| >= v_hi (the filtered command's forward speed): the
+    paper's regulator alone at low speed, where it rejects pushes better, the blend at the grid's fast edge, where
+    the paper's regulator lets a lateral step-to-step mode grow (docs/results.md, "Walking the grid's fast edge").
  4. Outputs: y = y^a(q) - y^d(tau), dy = Jy qd - dy^d/dtau / T.
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
@@ -148,6 +151,8 @@ ADAPT_TAU = (0.25, 0.85)
 #: Reduced-model foot placement (Params.fp_model; ours, not the paper's): off by default (blend weight 0).
 FP_MODEL = (0.0, 0.0)
 FP_MODEL_GAIN = (1.0, 1.0)
+#: (v_lo, v_hi) of the blend's speed ramp (Params.fp_model_speed) [m/s]; (0, 0): no ramp, w everywhere.
+FP_MODEL_SPEED = (0.0, 0.0)
 #: Largest inward shift of the swing foot from the gait's own placement [m] (no leg crossing); 1.0 never binds
 #: while fp_limit <= 1.0.
 FP_INWARD_LIMIT = 1.0
@@ -171,7 +176,8 @@ def _pytree(cls):
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
                  **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
                                             "command_rate", "command_ff", "step_rate_weight")}}
-ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")}})
+ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")},
+                      "fp_model_speed": ("lo", "hi")})
 
 
 @_pytree
@@ -218,6 +224,8 @@ class Params:
     fp_model_gain: (2,) k: fraction of the predicted end-of-next-step velocity error that Delta_LIP removes
         (1: deadbeat, 0: keeps the error)
     fp_model_height: () LIP height z0 [m]; 0 (default): the measured pelvis height above the stance sole
+    fp_model_speed: (2,) (v_lo, v_hi) [m/s]: fp_model ramps from 0 at |v^d_x| <= v_lo to its value at |v^d_x| >= v_hi;
+        v_hi <= v_lo (default (0, 0)): no ramp
     fp_inward_limit: () largest shift of the swing foot toward the stance foot [m] (no leg crossing), applied
         after fp_limit; default 1.0 (never binds)
     foot_moment_cap_heel: () c_h in [0, 1]: the toe-up stance foot torque (motor +, the centre of pressure
@@ -262,6 +270,7 @@ class Params:
     fp_model: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
     fp_model_gain: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "-"})
     fp_model_height: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m"})
+    fp_model_speed: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m/s"})
     fp_inward_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     foot_moment_cap_heel: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
     step_rate_gain: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "s/m"})
@@ -283,6 +292,7 @@ class Params:
                    ff_adapt_ref=a(0.0),
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
+                   fp_model_speed=a(FP_MODEL_SPEED),
                    fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0),
                    step_rate_gain=a(0.0), step_rate_dead=a(0.1), step_rate_max=a(2.0),
                    step_rate_weight=a((1.0, 1.0)), step_rate_backward=a(0.0))
@@ -300,10 +310,12 @@ PRESETS: dict[str, dict[str, object]] = {
 # the nominal plant's PD share, so that it reads 1 there) and a faster lateral command filter
 PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0, "controller.ff_adapt_ref": -0.015,
                      "controller.command_rate[y]": 0.2}
-# robust plus the push options: heel-side foot cap, step rate on the backward sagittal error only
+# robust plus the push options (heel-side foot cap, step rate on the backward sagittal error only) and, from
+# 0.7 to 1.1 m/s, the reduced model's lateral foot placement blended in (the grid's fast edge)
 PRESETS["robust_push"] = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.5,
                           "controller.step_rate_max": 2.5, "controller.step_rate_weight[y]": 0.0,
-                          "controller.step_rate_backward": 1.0}
+                          "controller.step_rate_backward": 1.0, "controller.fp_model[y]": 0.5,
+                          "controller.fp_model_speed[lo]": 0.7, "controller.fp_model_speed[hi]": 1.1}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
@@ -318,10 +330,14 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                "code_version": "441256b (ff_adapt_gain), 35d0deb (ff_adapt_ref, command_rate[y])", "iteration": "-",
                "results": "docs/results.md#beyond-the-paper-what-each-mechanism-changed"},
     "robust_push": {"command": "robust's values plus the push options chosen on configs/walk_push_cpu.yaml (issue 25; "
-                               "step rate gain 1 -> 1.5 and max 2 -> 2.5: 81 -> 85/96, none lost)",
-                    "config": "configs/walk_push_cpu.yaml, configs/walk_envelope_cpu.yaml (hzd compare against robust)",
-                    "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max)", "iteration": "-",
-                    "results": "docs/results.md#pushes-in-every-direction-a-sagittal-backward-step-rate"},
+                               "step rate gain 1 -> 1.5 and max 2 -> 2.5: 81 -> 85/96, none lost), and the lateral "
+                               "reduced-model blend 0.5 ramped in over 0.7-1.1 m/s chosen on the grid's fast edge "
+                               "(hzd gaits certify: 152 -> 166/171 within 0.05 m/s)",
+                    "config": "configs/walk_push_cpu.yaml, configs/walk_envelope_cpu.yaml (hzd compare against robust), "
+                              "configs/walk_push_fast_cpu.yaml",
+                    "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max), the commit after "
+                                    "c0f34c5 (fp_model_speed)", "iteration": "-",
+                    "results": "docs/results.md#walking-the-grids-fast-edge"},
 }
 
 
@@ -497,7 +513,9 @@ class WalkingController:
         z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
         delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
                                          params.fp_model_gain)
-        w = params.fp_model
+        lo, hi = params.fp_model_speed[0], params.fp_model_speed[1]
+        ramp = jnp.clip((jnp.abs(vd[0]) - lo) / jnp.where(hi > lo, hi - lo, 1.0), 0.0, 1.0)
+        w = params.fp_model * jnp.where(hi > lo, ramp, 1.0)
         delta = jnp.where(w > 0.0, (1.0 - w) * delta_paper + w * delta_lip, delta_paper)
         delta = jnp.clip(delta, -params.fp_limit, params.fp_limit)
         # no leg crossing: the swing foot (at -y for a left stance) moves inward by at most fp_inward_limit

@@ -79,7 +79,8 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
         tol = (cm.get("closed_loop") or {}).get("velocity_tolerance", 0.05)
         cert["closed_loop"] = {"checked": int(done.sum()), "survived": int((sv[done] > 0).sum()),
                                "walked": int(((sv > 0) & (np.nan_to_num(ve, nan=np.inf) <= tol))[done].sum()),
-                               "velocity_tolerance": tol, "seconds": (cm.get("closed_loop") or {}).get("seconds")}
+                               "velocity_tolerance": tol, "seconds": (cm.get("closed_loop") or {}).get("seconds"),
+                               "controller": _controller_label((cm.get("closed_loop") or {}).get("controller"))}
     if "cert_spectral_radius" in arrays:
         rho = np.asarray(arrays["cert_spectral_radius"], float)
         done = solved & np.isfinite(rho)
@@ -92,6 +93,7 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
     if cm.get("off_grid"):
         cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",
                                                                "worst_velocity_error")}
+        cert["off_grid"]["controller"] = _controller_label(cm["off_grid"].get("controller"))
     if cm:
         cert["certified"] = {"date": cm.get("date"), "command": cm.get("command")}
     rows = []
@@ -110,6 +112,13 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
                     r[k[5:]] = str(v) if arrays[k].dtype.kind == "U" else _num(v)
             rows.append(r)
     return smooth, cert, rows
+
+
+def _controller_label(c) -> str:
+    """'preset NAME' (+ ' + FILE') of a certificate's controller record; 'preset paper' for files certified before
+    the controller was recorded (the only controller certify used then)."""
+    c = c or {}
+    return f"preset {c.get('preset') or 'paper'}" + (f" + {c['params_file']}" if c.get("params_file") else "")
 
 
 def _num(v):
@@ -143,8 +152,8 @@ def format_summary(s: dict) -> str:
                         if sm["outliers"] else ""))
     if cert.get("closed_loop"):
         c = cert["closed_loop"]
-        lines.append(f"  closed loop ({f(c.get('seconds'), 'g')} s): walked {c['walked']}/{c['checked']} within "
-                     f"{c['velocity_tolerance']} m/s, survived {c['survived']}/{c['checked']}")
+        lines.append(f"  closed loop ({f(c.get('seconds'), 'g')} s, {c.get('controller')}): walked {c['walked']}/"
+                     f"{c['checked']} within {c['velocity_tolerance']} m/s, survived {c['survived']}/{c['checked']}")
     if cert.get("stability"):
         c = cert["stability"]
         lines.append(f"  stability: spectral radius < 1 for {c['stable']}/{c['checked']}, max "
@@ -153,8 +162,8 @@ def format_summary(s: dict) -> str:
                         f"; linearization valid for {c['valid']}/{c['checked']} ({c['stable_valid']} of them < 1)"))
     if cert.get("off_grid"):
         c = cert["off_grid"]
-        lines.append(f"  off grid: {c['walked']}/{c['commands']} random commands walk {f(c.get('seconds'), 'g')} s within "
-                     f"the tolerance ({100 * (c.get('fraction') or 0):.1f} %)")
+        lines.append(f"  off grid ({c.get('controller')}): {c['walked']}/{c['commands']} random commands walk "
+                     f"{f(c.get('seconds'), 'g')} s within the tolerance ({100 * (c.get('fraction') or 0):.1f} %)")
     bb, cv = s.get("built_by") or {}, s.get("code_version") or {}
     if bb.get("command") or bb.get("wall_seconds") is not None:
         lines.append(f"  built by: {bb.get('command') or '-'} ({f(bb.get('wall_seconds'), '.0f')} s; "

@@ -210,12 +210,15 @@ class SectionController:
 @dataclasses.dataclass
 class Runner:
     """Rollouts of SectionController on flat ground, MJX batched (chunked, one compile per duration) or
-    MuJoCo C one by one."""
+    MuJoCo C one by one; the walking controller's parameters are a preset's (PRESETS) with a parameter file's
+    on top, as in `hzd walk`."""
 
     library: str
     engine: str = "mjx"
     chunk: int = 4096
     n_caps: int = 3
+    preset: str = "paper"
+    params_file: str | None = None
 
     def __post_init__(self):
         from ..control.lab_adapter import make_walking_spec
@@ -227,7 +230,13 @@ class Runner:
         if self.engine not in ("mjx", "mujoco"):
             raise CertifyError(f"engine must be mjx or mujoco, got {self.engine!r}")
         self.m = assets.load_model("flat")
-        self.spec = make_walking_spec(self.m, self.library, model_hash=assets.file_hash())
+        from .config import controller_schema
+        from .controller import apply_overrides, preset_and_file
+
+        spec = make_walking_spec(self.m, self.library, model_hash=assets.file_hash())
+        params = apply_overrides(spec.params, controller_schema("walking"),
+                                 *preset_and_file(self.preset, self.params_file, "--preset"))
+        self.spec = dataclasses.replace(spec, params=params)
         self.ctl = SectionController(self.spec.controller, self.n_caps)
         self.ids = eng.scene_ids(self.m)
         self.mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
@@ -549,11 +558,13 @@ def _select(solved: np.ndarray, n: int | None) -> list[tuple[int, int]]:
 def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: float = 20.0,
             off_grid: int = 0, off_grid_seed: int = 0, eps: float = EPS, dims: int | None = None,
             engine: str = "mjx", chunk: int = 4096, check_mujoco: int = 0,
-            progress=None, command: str | None = None) -> dict:
+            progress=None, command: str | None = None, preset: str = "paper", params_file: str | None = None) -> dict:
     """(Re)compute the certificates `only` (a subset of STAGES) of the gaits of library (all solved, or
     `gaits` of them spread over the grid) and write the library with them to `out` (default: in place),
     atomically; certificates not recomputed are kept. off_grid > 0 adds the off-grid check; check_mujoco
-    = K recomputes the spectral radius of K of the gaits with MuJoCo C. Returns the summary dict."""
+    = K recomputes the spectral radius of K of the gaits with MuJoCo C. The controller is the walking controller
+    with the preset `preset` and the parameter file `params_file` (recorded in the file's certificates meta).
+    Returns the summary dict."""
     from ..gaitlib.record import CERT_ARRAYS, atomic_savez, load_library_arrays
     from ..gaitlib.smoothness import smoothness
     from ..gaitbuild.build import code_version
@@ -590,6 +601,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     cmeta = dict((meta.get("certificates") or {}))
     summary = {"library": str(library), "gaits": len(cells), "stages": list(only), "seconds": seconds}
     runner = None
+    controller = {"preset": preset, "params_file": None if params_file is None else str(params_file)}
     if "nlp" in only:
         from ..model import assets
 
@@ -606,7 +618,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
                         "smoothness_outliers": [[float(vx[i]), float(vy[j])] for i, j in sm["outliers"]]}
         say(f"nlp: {len(cells)} gaits, smoothness outliers {cmeta['nlp']['smoothness_outliers']}")
     if "closed_loop" in only:
-        runner = Runner(str(library), engine, chunk)
+        runner = Runner(str(library), engine, chunk, preset=preset, params_file=params_file)
         commands = np.array([(vx[i], vy[j]) for i, j in cells])
         starts = [_start(arrays, i, j, runner.m.nq) for i, j in cells]
         t1 = time.perf_counter()
@@ -615,7 +627,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         put("cert_velocity_error", cl["velocity_error"])
         put("cert_output_rms", cl["out_rmse"])
         put("cert_tau_peak", cl["tau_peak"])
-        cmeta["closed_loop"] = {"seconds": seconds, "engine": engine, "rollouts": len(cells),
+        cmeta["closed_loop"] = {"seconds": seconds, "engine": engine, "rollouts": len(cells), "controller": controller,
                                 "velocity_tolerance": VELOCITY_TOLERANCE, "wall_seconds": time.perf_counter() - t1,
                                 "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
                                 "count": len(cells), "worst_velocity_error": _nanmax(cl["velocity_error"])}
@@ -642,7 +654,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
                 v[k] = s[key]
             put(name, v)
         n_dir = st[0]["dim"] if st else 0
-        cmeta["stability"] = {
+        cmeta["stability"] = {"controller": controller,
             "map": "stride (left step then right step), each step's Jacobian by central differences",
             "section": f"{SECTION_STEPS} control steps after the controller's impact",
             "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
@@ -657,12 +669,12 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         say(f"stability: {cmeta['stability']['stable']}/{len(cells)} with spectral radius < 1, "
             f"max {cmeta['stability']['max_spectral_radius']}")
         if check_mujoco:
-            cmeta["stability"]["mujoco_check"] = mujoco_check(str(library), cells, commands, starts, seconds, ok, st,
-                                                              check_mujoco, eps, dims, vx, vy)
+            cmeta["stability"]["mujoco_check"] = mujoco_check(runner, str(library), cells, commands, starts, seconds,
+                                                              ok, st, check_mujoco, eps, dims, vx, vy)
             say(f"MuJoCo C check: {cmeta['stability']['mujoco_check']}")
     if off_grid:
-        runner = runner or Runner(str(library), engine, chunk)
-        cmeta["off_grid"] = off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed)
+        runner = runner or Runner(str(library), engine, chunk, preset=preset, params_file=params_file)
+        cmeta["off_grid"] = {**off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed), "controller": controller}
         say(f"off grid: {cmeta['off_grid']['walked']}/{off_grid} walk within {VELOCITY_TOLERANCE} m/s")
     cmeta.update(date=time.strftime("%Y-%m-%dT%H:%M:%S%z"), code_version=code_version(), command=command,
                  wall_seconds=time.perf_counter() - t0)
@@ -727,10 +739,10 @@ def off_grid_check(runner: Runner, arrays, n: int, seconds: float, seed: int = 0
             "failed_commands": worst, "wall_seconds": time.perf_counter() - t1}
 
 
-def mujoco_check(library, cells, commands, starts, seconds, ok, st, k: int, eps, dims, vx, vy) -> list[dict]:
+def mujoco_check(runner: Runner, library, cells, commands, starts, seconds, ok, st, k: int, eps, dims, vx, vy) -> list[dict]:
     """The spectral radius of k of the certified gaits recomputed with MuJoCo C (closed loop for the
     section states, then the perturbed one-step rollouts), against the MJX value."""
-    r = Runner(library, "mujoco")
+    r = Runner(library, "mujoco", preset=runner.preset, params_file=runner.params_file)
     pick = [ok[p] for p in np.unique(np.round(np.linspace(0, len(ok) - 1, k)).astype(int))] if ok else []
     out = []
     for g in pick:
