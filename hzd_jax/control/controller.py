@@ -311,11 +311,11 @@ PRESETS: dict[str, dict[str, object]] = {
 PRESETS["robust"] = {**PRESETS["robust_cpu"], "controller.ff_adapt_gain": 4.0, "controller.ff_adapt_ref": -0.015,
                      "controller.command_rate[y]": 0.2}
 # robust plus the push options (heel-side foot cap, step rate on the backward sagittal error only) and, from
-# 0.7 to 1.1 m/s, the reduced model's lateral foot placement blended in (the grid's fast edge)
+# 1.0 to 1.2 m/s, the reduced model's lateral foot placement blended in (the grid's fast edge)
 PRESETS["robust_push"] = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.5,
                           "controller.step_rate_max": 2.5, "controller.step_rate_weight[y]": 0.0,
                           "controller.step_rate_backward": 1.0, "controller.fp_model[y]": 0.5,
-                          "controller.fp_model_speed[lo]": 0.7, "controller.fp_model_speed[hi]": 1.1}
+                          "controller.fp_model_speed[lo]": 1.0, "controller.fp_model_speed[hi]": 1.2}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
@@ -331,8 +331,8 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                "results": "docs/results.md#beyond-the-paper-what-each-mechanism-changed"},
     "robust_push": {"command": "robust's values plus the push options chosen on configs/walk_push_cpu.yaml (issue 25; "
                                "step rate gain 1 -> 1.5 and max 2 -> 2.5: 81 -> 85/96, none lost), and the lateral "
-                               "reduced-model blend 0.5 ramped in over 0.7-1.1 m/s chosen on the grid's fast edge "
-                               "(hzd gaits certify: 152 -> 166/171 within 0.05 m/s)",
+                               "reduced-model blend 0.5 ramped in over 1.0-1.2 m/s chosen on the grid's fast edge "
+                               "(hzd gaits certify, 171 gaits x 20 s: 152 -> 165/171 within 0.05 m/s)",
                     "config": "configs/walk_push_cpu.yaml, configs/walk_envelope_cpu.yaml (hzd compare against robust), "
                               "configs/walk_push_fast_cpu.yaml",
                     "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max), the commit after "
