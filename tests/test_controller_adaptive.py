@@ -273,3 +273,17 @@ def test_sagittal_backward_step_rate_survives_a_sideways_push(walking, mj_model)
         result[name] = (bool(met.alive), float(met.fail_time))
     assert not result["2-norm"][0] and 3.0 < result["2-norm"][1] < 5.0, result
     assert result["robust_push"][0], result
+
+
+@pytest.mark.slow
+def test_robust_push_walks_the_grids_fast_edge_in_mujoco():
+    """MuJoCo C, the (1.2, 0) gait from its own state, 20 s: with the paper's regulator the lateral step-to-step mode
+    grows until a hip roll leaves its range (measured: `joint_limit` at 9.0 s); `robust_push`, whose lateral foot
+    placement blends in the reduced model above 1.0 m/s (fp_model_speed), walks 20 s within the certificate's
+    0.05 m/s (measured 0.018)."""
+    from hzd_jax.commands.walk import walk
+
+    paper, _, _ = walk(1.2, 0.0, 20.0, engine="mujoco")
+    assert not paper["survived"] and paper["seconds_walked"] < 15.0, paper["seconds_walked"]
+    s, _, _ = walk(1.2, 0.0, 20.0, engine="mujoco", preset="robust_push")
+    assert s["survived"] and s["velocity_error"] <= 0.05, (s["survived"], s["velocity_error"])
