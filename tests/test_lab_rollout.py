@@ -220,3 +220,62 @@ def test_engine_mujoco_path_matches_mjx(runs):
         cols_j = metrics.finalize({k: v[lane:lane + 1] for k, v in met_j.items()}, DURATION, mass[lane:lane + 1])
         for k in ("vel_rmse", "tau_rms", "height_min", "energy"):
             assert cols_c[k][0] == pytest.approx(cols_j[k][0], rel=0.05, abs=1e-3), k
+
+
+@dataclasses.dataclass(frozen=True)
+class _Ticking:
+    """The standing hold that declares a step's end every 7th control step (an event clock for the recorder)."""
+
+    inner: object
+    output_names: tuple = ()
+
+    def init(self, params, obs):
+        return self.inner.init(params, obs)
+
+    def step(self, params, state, obs):
+        ctrl, state, info = self.inner.step(params, state, obs)
+        k = jnp.round(obs.time / 1e-3).astype(jnp.int32)
+        return ctrl, state, dataclasses.replace(info, impact=(k % 7) == 3)
+
+
+def _impacts_at(engine_path, every: int):
+    """(fine, coarse) impact flags of one 0.2 s standing rollout recorded at 1 kHz and at 1 kHz / every."""
+    from hzd_jax.control.stand import make_stand_spec
+    from hzd_jax.model import assets
+
+    m = assets.load_model("flat")
+    ids = engine.scene_ids(m)
+    sp = make_stand_spec(m)
+    ctl = _Ticking(sp.controller, sp.controller.output_names)
+    robot = engine.robot_inputs(sp.params, [0.0, 0.0], 30.0)
+    key = m.key("stand")
+    out = []
+    for hz in (1000.0, 1000.0 / every):
+        setup = engine.make_setup(m, ids, 0.2, hz)
+        out.append(np.asarray(engine_path(m, setup, ctl, robot, key.qpos.copy(), np.zeros(m.nv)), bool))
+    return out
+
+
+def test_frames_below_1khz_keep_every_impact():
+    """MuJoCo C path: a frame recorded every 4 control steps flags an impact iff one of its 4 steps did (the
+    1 kHz record is the oracle); before, the frame kept its last step's flag and lost 3 of 4 step ends."""
+    fine, coarse = _impacts_at(lambda m, s, c, r, q, v: engine.rollout_mujoco(m, s, c, r, q, v)[1].impact, 4)
+    assert fine.sum() > 20 and len(coarse) * 4 == len(fine)
+    np.testing.assert_array_equal(coarse, fine.reshape(-1, 4).any(axis=1))
+
+
+@pytest.mark.slow
+def test_mjx_frames_below_1khz_keep_every_impact():
+    """The same on the MJX path (one compile per recording rate)."""
+    from mujoco import mjx
+
+    def mjx_path(m, setup, ctl, robot, q, v):
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        run = jax.jit(engine.make_rollout(m, setup, ctl))
+        return run(mjx.put_model(m), mjx.put_data(m, d), robot)[1].impact
+
+    fine, coarse = _impacts_at(mjx_path, 4)
+    assert fine.sum() > 20
+    np.testing.assert_array_equal(coarse, fine.reshape(-1, 4).any(axis=1))

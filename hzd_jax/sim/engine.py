@@ -197,7 +197,8 @@ class Frame:
 
     qpos (23,), qvel (22,) true state after the step; tau (10,) joint torque [N m]; ctrl (10,) motor
     command [N m]; command (2,) [m/s]; tracking_error (n_outputs,); phase () [-]; impact () bool, the
-    controller ended a step; push () push active; contact (2,) feet in contact; alive () bool, no
+    controller ended a step in one of the frame's control steps (the others: the frame's last step, so that
+    a frame recorded below 1 kHz keeps every step's end); push () push active; contact (2,) feet in contact; alive () bool, no
     failure so far; extra: the controller's diagnostics (() unless Setup.record_extra).
     """
 
@@ -391,6 +392,7 @@ def make_rollout(m, setup: Setup, controller: Controller):
         def frame_step(cc, _):
             cc, frames = jax.lax.scan(control_step, cc, None, length=setup.record_every)
             last = jax.tree_util.tree_map(lambda x: x[-1], frames)
+            last = dataclasses.replace(last, impact=jnp.any(frames.impact, axis=0))
             return cc, (last if setup.record else None)
 
         cc, traj = jax.lax.scan(frame_step, carry0, None, length=setup.n_frames)
@@ -443,6 +445,7 @@ def rollout_mujoco(m, setup: Setup, controller: Controller, robot: RobotInputs, 
     init, pre, post = _jitted_loop(loop, m, setup, controller)
     c = init(robot, phys())
     frames = []
+    impact = False  # a step ended since the last recorded frame
     for k in range(setup.n_control):
         ctrl, force, step = pre(c, robot, d.qpos.astype(f32), d.qvel.astype(f32))
         d.ctrl[:] = np.asarray(ctrl, float)
@@ -451,8 +454,11 @@ def rollout_mujoco(m, setup: Setup, controller: Controller, robot: RobotInputs, 
         for _ in range(loop.n_sub):
             mujoco.mj_step(m, d)
         c, frame = post(c, step, phys())
+        impact = impact or bool(frame.impact)
+        frame = dataclasses.replace(frame, impact=np.bool_(impact))
         if (k + 1) % setup.record_every == 0 and setup.record:
             frames.append(frame)
+            impact = False
         if stop_at_failure and not bool(c["met"].alive):
             if frames and frames[-1] is not frame and setup.record:
                 frames.append(frame)
