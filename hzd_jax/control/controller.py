@@ -335,8 +335,8 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                                "(hzd gaits certify, 171 gaits x 20 s: 152 -> 165/171 within 0.05 m/s)",
                     "config": "configs/walk_push_cpu.yaml, configs/walk_envelope_cpu.yaml (hzd compare against robust), "
                               "configs/walk_push_fast_cpu.yaml",
-                    "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max), the commit after "
-                                    "c0f34c5 (fp_model_speed)", "iteration": "-",
+                    "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max), f534bb9 (fp_model_speed), "
+                                    "b4cc942 (the ramp 1.0-1.2)", "iteration": "-",
                     "results": "docs/results.md#walking-the-grids-fast-edge"},
 }
 
