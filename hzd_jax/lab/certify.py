@@ -242,6 +242,11 @@ class Runner:
         self.mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
         self._compiled, self._setups = {}, {}
 
+    @property
+    def controller(self) -> dict:
+        """The controller record stored with each certificate it produced: preset and parameter file."""
+        return {"preset": self.preset, "params_file": None if self.params_file is None else str(self.params_file)}
+
     def params(self, command, stance_right=False, v_last=None, v_int=(0.0, 0.0), v_mean=(0.0, 0.0), n_start=0,
                n_cap=10 ** 6, impact_after: int | None = None) -> SectionParams:
         """SectionParams of one robot. impact_after = M: the step's impact forced at the M-th control step after
@@ -601,7 +606,6 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     cmeta = dict((meta.get("certificates") or {}))
     summary = {"library": str(library), "gaits": len(cells), "stages": list(only), "seconds": seconds}
     runner = None
-    controller = {"preset": preset, "params_file": None if params_file is None else str(params_file)}
     if "nlp" in only:
         from ..model import assets
 
@@ -627,7 +631,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         put("cert_velocity_error", cl["velocity_error"])
         put("cert_output_rms", cl["out_rmse"])
         put("cert_tau_peak", cl["tau_peak"])
-        cmeta["closed_loop"] = {"seconds": seconds, "engine": engine, "rollouts": len(cells), "controller": controller,
+        cmeta["closed_loop"] = {"seconds": seconds, "engine": engine, "rollouts": len(cells), "controller": runner.controller,
                                 "velocity_tolerance": VELOCITY_TOLERANCE, "wall_seconds": time.perf_counter() - t1,
                                 "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
                                 "count": len(cells), "worst_velocity_error": _nanmax(cl["velocity_error"])}
@@ -654,7 +658,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
                 v[k] = s[key]
             put(name, v)
         n_dir = st[0]["dim"] if st else 0
-        cmeta["stability"] = {"controller": controller,
+        cmeta["stability"] = {"controller": runner.controller,
             "map": "stride (left step then right step), each step's Jacobian by central differences",
             "section": f"{SECTION_STEPS} control steps after the controller's impact",
             "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
@@ -669,12 +673,13 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         say(f"stability: {cmeta['stability']['stable']}/{len(cells)} with spectral radius < 1, "
             f"max {cmeta['stability']['max_spectral_radius']}")
         if check_mujoco:
-            cmeta["stability"]["mujoco_check"] = mujoco_check(runner, str(library), cells, commands, starts, seconds,
-                                                              ok, st, check_mujoco, eps, dims, vx, vy)
+            cmeta["stability"]["mujoco_check"] = mujoco_check(runner, cells, commands, starts, seconds, ok, st,
+                                                              check_mujoco, eps, dims, vx, vy)
             say(f"MuJoCo C check: {cmeta['stability']['mujoco_check']}")
     if off_grid:
         runner = runner or Runner(str(library), engine, chunk, preset=preset, params_file=params_file)
-        cmeta["off_grid"] = {**off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed), "controller": controller}
+        cmeta["off_grid"] = {**off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed),
+                             "controller": runner.controller}
         say(f"off grid: {cmeta['off_grid']['walked']}/{off_grid} walk within {VELOCITY_TOLERANCE} m/s")
     cmeta.update(date=time.strftime("%Y-%m-%dT%H:%M:%S%z"), code_version=code_version(), command=command,
                  wall_seconds=time.perf_counter() - t0)
@@ -739,10 +744,11 @@ def off_grid_check(runner: Runner, arrays, n: int, seconds: float, seed: int = 0
             "failed_commands": worst, "wall_seconds": time.perf_counter() - t1}
 
 
-def mujoco_check(runner: Runner, library, cells, commands, starts, seconds, ok, st, k: int, eps, dims, vx, vy) -> list[dict]:
+def mujoco_check(runner: Runner, cells, commands, starts, seconds, ok, st, k: int, eps, dims, vx, vy) -> list[dict]:
     """The spectral radius of k of the certified gaits recomputed with MuJoCo C (closed loop for the
-    section states, then the perturbed one-step rollouts), against the MJX value."""
-    r = Runner(library, "mujoco", preset=runner.preset, params_file=runner.params_file)
+    section states, then the perturbed one-step rollouts) on the MJX runner's library and controller, against
+    the MJX value."""
+    r = Runner(runner.library, "mujoco", preset=runner.preset, params_file=runner.params_file)
     pick = [ok[p] for p in np.unique(np.round(np.linspace(0, len(ok) - 1, k)).astype(int))] if ok else []
     out = []
     for g in pick:
