@@ -140,3 +140,28 @@ def test_speed_ramp_blends_between_the_paper_regulator_and_the_full_weight(mj_mo
                 np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         else:
             np.testing.assert_allclose(dr, d0 + frac * (d1 - d0), atol=2e-6)
+
+
+def test_foot_placement_integral(mj_model, setup):
+    """fp_ki: 0 leaves the step bit for bit; otherwise Delta moves by fp_ki times the step's new leaky velocity
+    integral v_int = acc_decay v_int_0 + dt (v~ - v^d) (no bound active), on each axis separately."""
+    nominal, ctl, lib, step = setup
+    f = jnp.float32
+    base = Params.default(nominal, command=(0.4, 0.2)).replace(
+        fp_limit=jnp.asarray([10.0, 10.0], f), fp_inward_limit=jnp.asarray(10.0, f))
+    ki = base.replace(fp_ki=jnp.asarray([0.3, 0.7], f))
+    for k, (q, v) in enumerate(_states(mj_model)):
+        cs = ctl.init(base, _obs(q, v, 0.0), stance_right=bool(k % 2), v_last=(0.3, 0.1))
+        cs = cs.replace(v_int=jnp.asarray([0.05, -0.08], f))
+        obs = _obs(q, v, 0.1 + 0.05 * k)
+        out0, out1 = step(base, cs, obs, lib), step(ki, cs, obs, lib)
+        outz = step(ki.replace(fp_ki=jnp.zeros(2, f)), cs, obs, lib)
+        for a, b in zip(jax.tree_util.tree_leaves(out0), jax.tree_util.tree_leaves(outz)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        info0, info1 = out0[2], out1[2]
+        vt, vd = np.asarray(info0.v_tilde, float), np.asarray(base.command, float)
+        v_int = np.float64(base.acc_decay) * np.array([0.05, -0.08]) + ctl.control_dt * (vt - vd)
+        np.testing.assert_allclose(np.asarray(out1[1].v_int, float), v_int, atol=1e-6)
+        d0, d1 = np.asarray(info0.delta, float), np.asarray(info1.delta, float)
+        assert np.all(np.abs(d1 - d0) > 1e-3)  # the integral moves the foot here (the test can fail)
+        np.testing.assert_allclose(d1 - d0, [0.3, 0.7] * v_int, atol=2e-6)

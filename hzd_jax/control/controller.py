@@ -174,7 +174,7 @@ def _pytree(cls):
 
 #: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
-                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
+                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_ki", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
                                             "command_rate", "command_ff", "step_rate_weight")}}
 ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")},
                       "fp_model_speed": ("lo", "hi")})
@@ -187,6 +187,9 @@ class Params:
     kp, kd: (9,) output PD gains, eq. 21 [N m per output unit, N m s per output unit], joint side
     command: (2,) commanded step velocity v^d (x, y) in the stance-sole yaw frame [m/s]
     fp_kp, fp_kd: (2,) foot-placement PD gains K~p, K~d [s]
+    fp_ki: (2,) foot-placement integral gain [-]: Delta_paper += fp_ki * v_int (CtrlState.v_int, the leaky
+        integral of v~ - v^d that the acceleration regulator uses, decay acc_decay), so that a steady velocity
+        error moves the foot until it is gone; 0 (default): off
     fp_limit: (2,) bound on |Delta| [m]
     acc_kp: (2,) [1/s^2], acc_kv: (2,) [1/s], acc_ki: (2,) [1/s^2]: acceleration regulator
     acc_decay: () integral decay gamma per control step
@@ -245,6 +248,7 @@ class Params:
     command: jax.Array = dataclasses.field(metadata={"axis": False})  # set from Obs.command
     fp_kp: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
     fp_kd: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
+    fp_ki: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "-"})
     fp_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     acc_kp: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s^2"})
     acc_kv: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
@@ -283,7 +287,7 @@ class Params:
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
         a = lambda x: jnp.asarray(np.asarray(x, float), dtype)  # noqa: E731
         return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
-                   fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
+                   fp_ki=a((0.0, 0.0)), fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
@@ -509,7 +513,8 @@ class WalkingController:
         vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
 
         # ---- 3-4. foot placement and outputs
-        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last)
+        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
+        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last) + params.fp_ki * v_int
         z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
         delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
                                          params.fp_model_gain)
@@ -532,7 +537,6 @@ class WalkingController:
         t_impact = jnp.where(rate_on, t_impact - self.control_dt * (phase_rate - 1.0), t_impact)
 
         # ---- 5. feedforward
-        v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         ddq = gait.curve("ddq", stance_right, tau)[0]
         # the filtered command's rate; on an axis whose filter is off (command_rate 0) vd_lim = vd_prev, so a
         # command step is not differentiated into a one-period spike
