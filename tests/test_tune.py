@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -462,7 +463,8 @@ def test_lab_evaluator_applies_the_start_preset_and_start_file(tmp_path):
     p = tmp_path / "t.yaml"
     p.write_text(yaml.safe_dump(cfg))
     sweep_cfg = LabEvaluator(load_config(p), str(p))._cfg(1, 4, 2.0, tuned)
-    assert sweep_cfg.controller.preset == "robust_cpu"
+    assert sweep_cfg.controller.preset == "paper"  # the preset's untuned values are fixed values on the paper's
+    assert sweep_cfg.fixed["controller.kp_scale"] == 1.0  # tuned: the candidate's, not the preset's 1.468
     start = tmp_path / "start.json"
     start.write_text(json.dumps({"preset_of": "paper", "params": {"controller.fp_limit[y]": 0.2}}))
     cfg["start"] = str(start)
@@ -472,6 +474,46 @@ def test_lab_evaluator_applies_the_start_preset_and_start_file(tmp_path):
     sweep_cfg = LabEvaluator(load_config(p), str(p))._cfg(1, 4, 2.0, tuned)
     assert sweep_cfg.controller.preset == "paper"
     assert sweep_cfg.fixed["controller.fp_limit[y]"] == 0.2 and sweep_cfg.fixed["controller.kp_scale"] == 1.0
+
+
+def test_best_params_file_walks_the_evaluated_parameters(tmp_path):
+    """From a preset with its own scales (robust: K_p x 1.468, the torque-scale estimate on): a tuned kp_scale
+    starts at the preset's, replaces it in the evaluation (not multiplies), and the parameter file written for
+    that candidate gives the controller the same Params, every field, as the evaluated rollout."""
+    from hzd_jax.control.controller import PRESETS, Params
+    from hzd_jax.control.nominal import NominalModel
+    from hzd_jax.lab.axes import apply_axes
+    from hzd_jax.lab.config import controller_schema
+    from hzd_jax.lab.controller import walking_params
+    from hzd_jax.model import assets
+    from hzd_jax.tune.config import start_values
+    from hzd_jax.tune.lab_eval import LabEvaluator, lab_presets
+    from hzd_jax.tune.tuner import _param_file
+
+    cfg = yaml.safe_load((ROOT / "configs" / "tune_robust_cpu.yaml").read_text())
+    cfg["start"] = "robust"
+    cfg["params"] = {"controller.kp_scale": cfg["params"]["controller.kp_scale"],
+                     "controller.ff_adapt_gain": {"low": 0.5, "high": 16.0, "scale": "log"}}
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    tc = load_config(p)
+    start, base, file_params = start_values(tc, lab_presets(), str(p))
+    assert start == {"controller.kp_scale": PRESETS["robust"]["controller.kp_scale"], "controller.ff_adapt_gain": 4.0}
+    cand = {"controller.kp_scale": 2.0, "controller.ff_adapt_gain": 6.0}
+    sweep_cfg = LabEvaluator(tc, str(p))._cfg(1, 4, 2.0, cand)
+    schema = controller_schema("walking")
+    paper = Params.default(NominalModel.from_mjmodel(assets.load_model("flat")))
+    axes = {k: [v] for k, v in sweep_cfg.fixed.items() if k.startswith("controller.")}
+    evaluated = apply_axes(walking_params(sweep_cfg.controller, paper), schema, axes, 1)
+    f = tmp_path / "best.json"
+    f.write_text(json.dumps(_param_file(SimpleNamespace(names=list(cand)), np.array(list(cand.values())), base,
+                                        file_params, {})))
+    walked = walking_params(sweep_cfg.controller.model_copy(update={"params_file": str(f)}), paper)
+    for name in Params.__dataclass_fields__:
+        np.testing.assert_array_equal(np.asarray(getattr(evaluated, name))[0], np.asarray(getattr(walked, name)),
+                                      err_msg=name)
+    np.testing.assert_allclose(np.asarray(walked.kp), 2.0 * np.asarray(paper.kp), rtol=1e-6)
+    assert float(walked.ff_adapt_gain) == 6.0 and float(walked.command_rate[1]) == np.float32(PRESETS["robust"]["controller.command_rate[y]"])
 
 
 def _fake_run(d: Path, survived_at: dict) -> Path:

@@ -56,14 +56,17 @@ class LabEvaluator:
         base.pop("name", None)
         kind = (base.get("controller") or {}).get("kind", "stand")
         self.names = list(tune_cfg.params)
-        # the start's preset and the start file's other values hold for every candidate
+        # the start's preset and the start file's other values hold for every candidate, as fixed values on the
+        # paper's parameters: a tuned name replaces the preset's value (a tuned scale the preset's scale), as in
+        # the parameter file the run writes (lab.controller.read_params_file), so best_params.json walks what was
+        # evaluated
+        from ..lab.controller import preset_overrides
         from .config import start_file
 
         pf = start_file(tune_cfg, where)
         preset = pf.preset_of if pf is not None else tune_cfg.start
-        if preset != "paper":
-            base["controller"] = {**(base.get("controller") or {}), "preset": preset}
-        self.start_fixed = {k: v for k, v in (pf.params if pf is not None else {}).items() if k not in self.names}
+        start = {**preset_overrides(preset, f"{where}: key 'start'"), **(pf.params if pf is not None else {})}
+        self.start_fixed = {k: v for k, v in start.items() if k not in self.names}
         self.base = base
         for name in self.names:
             try:
@@ -196,7 +199,8 @@ def run_envelope(tune_cfg, out_dir, start_params: dict, where: str = "<config>",
 
 def lab_presets(kind: str = "walking"):
     """The tuner's preset resolver: preset name -> {sweep parameter: start value} for every walking
-    controller axis (element values of the preset, 1 for whole-field scales) and every PARAMS default."""
+    controller axis (element values of the preset, the preset's whole-field scales, else 1) and every PARAMS
+    default."""
     import jax.numpy as jnp
 
     from ..control.controller import PRESETS
@@ -217,8 +221,8 @@ def lab_presets(kind: str = "walking"):
             a = schema.spec(axis)
             v = np.asarray(getattr(params, a.field))
             out[axis] = float(v if a.index is None else v[a.index])
-        for f in schema.fields:
-            out[f"controller.{f}_scale"] = 1.0
+        for f in schema.fields:  # a whole-field scale starts at the preset's own (1: none)
+            out[f"controller.{f}_scale"] = float(PRESETS[name].get(f"controller.{f}_scale", 1.0))
         return out
 
     return resolve
