@@ -335,7 +335,8 @@ def test_run_tune_command_prints_a_json_summary(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ config errors
-@pytest.mark.parametrize("name", ["tune_robust_cpu.yaml", "tune_robust.yaml"])
+@pytest.mark.parametrize("name", ["tune_robust_cpu.yaml", "tune_robust.yaml", "tune_robust_cpu_stage3.yaml",
+                                  "tune_robust_cpu_stage3_joystick.yaml"])
 def test_example_configs_load_and_name_lab_parameters(name):
     """The shipped tune configs load, and the lab's evaluator accepts their parameters and perturbations
     (names checked against the walking controller's axes; draws made as sweep samples)."""
@@ -570,3 +571,31 @@ def test_run_tune_command_adds_the_start_vs_best_envelope(tmp_path, capsys):
 def test_bad_envelope_sweeps(tmp_path, sweep, text):
     msg = _bad(tmp_path, {**fake_config(), "envelope": {"sweep": sweep}})
     assert "key 'envelope.sweep'" in msg and __import__("re").search(text, msg), msg
+
+
+def test_joystick_draws_are_common_to_every_candidate(tmp_path):
+    """perturbations.joystick: every candidate's copy of a draw walks the same random command schedule (common
+    random numbers), distinct draws walk distinct ones, and each schedule stays in the joystick's box."""
+    from hzd_jax.lab import sweep as lab_sweep
+    from hzd_jax.tune.lab_eval import LabEvaluator
+
+    cfg = yaml.safe_load((ROOT / "configs" / "tune_robust_cpu.yaml").read_text())
+    cfg["perturbations"]["grid"] = {}
+    cfg["perturbations"]["joystick"] = {"hold": 1.0, "vx": [-0.3, 0.6], "vy": [-0.2, 0.2]}
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    ev = LabEvaluator(load_config(p), str(p))
+    P, names = 5, list(cfg["params"])
+    sweep_cfg, draws = ev.draws(3, P, 3.0, {k: 1.0 for k in names})
+    cands = {k: np.array([1.0, 1.5, 0.7]) if k.endswith("_scale") else np.array([0.1, 0.2, 0.3]) for k in names}
+    samples = ev.samples(draws, cands)
+    sched = lab_sweep.joystick(sweep_cfg, list(range(len(samples))), samples).reshape(3, P, -1, 2)
+    assert sched.shape[2] == 3  # three 1-s segments over the 3-s horizon
+    for c in (1, 2):
+        np.testing.assert_array_equal(sched[c], sched[0])
+    assert len({sched[0, i].tobytes() for i in range(P)}) == P
+    assert np.all((sched[..., 0] >= -0.3) & (sched[..., 0] <= 0.6) & (np.abs(sched[..., 1]) <= 0.2))
+    cfg["perturbations"]["grid"] = {"command.vx": [0.0, 0.3]}  # a constant command and a joystick: refused
+    p.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ConfigError, match="joystick"):
+        LabEvaluator(load_config(p), str(p)).draws(3, P, 3.0, {k: 1.0 for k in names})

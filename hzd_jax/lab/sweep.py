@@ -109,9 +109,15 @@ def samples(cfg: SweepConfig) -> list[dict]:
     return out
 
 
+#: Sample key naming the id a rollout's joystick schedule is drawn by (default: its rollout id); the tuner gives
+#: every candidate's copy of one perturbation draw the same (common random numbers).
+JOYSTICK_DRAW = "joystick.draw"
+
+
 def joystick(cfg: SweepConfig, rollout_ids, sample_list) -> np.ndarray:
     """(n, n_seg, 2) command schedules: constant (command.vx, command.vy), or random segments
-    vx ~ U(joystick.vx), vy ~ U(joystick.vy) drawn per rollout id (independent of chunking)."""
+    vx ~ U(joystick.vx), vy ~ U(joystick.vy) drawn per rollout id, or per the sample's JOYSTICK_DRAW where it has
+    one (independent of chunking)."""
     hold = cfg.joystick.hold if cfg.joystick else cfg.duration
     n_seg = max(1, int(np.ceil(cfg.duration / hold - 1e-9)))
     out = np.zeros((len(rollout_ids), n_seg, 2), np.float32)
@@ -119,7 +125,7 @@ def joystick(cfg: SweepConfig, rollout_ids, sample_list) -> np.ndarray:
         if cfg.joystick is None:
             out[i, :] = (p["command.vx"], p["command.vy"])
         else:
-            rng = np.random.default_rng([seeds(cfg)["joystick"].entropy, int(rid)])
+            rng = np.random.default_rng([seeds(cfg)["joystick"].entropy, int(p.get(JOYSTICK_DRAW, rid))])
             out[i, :, 0] = rng.uniform(*cfg.joystick.vx, n_seg)  # U(vx_lo, vx_hi) per segment
             out[i, :, 1] = rng.uniform(*cfg.joystick.vy, n_seg)  # U(vy_lo, vy_hi) per segment
     return out

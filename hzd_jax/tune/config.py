@@ -70,6 +70,8 @@ class PerturbationsConfig(_Strict):
         relative: to the working directory, else to the repository root. Excludes the inline sections.
     fixed, grid, random, factors: as in a sweep config (kept as plain mappings for the lab).
     commands: commanded speeds [[vx, vy], ...] [m/s]; None = the sweep's own.
+    joystick: random command schedules as in a sweep config ({hold, vx, vy}: a new command every hold seconds),
+        instead of constant commands; each draw's schedule is the same for every candidate.
     """
 
     sweep: str | None = None
@@ -78,6 +80,7 @@ class PerturbationsConfig(_Strict):
     random: dict[str, Any] | None = None
     factors: dict[str, Any] = Field(default_factory=dict)
     commands: tuple[tuple[_Finite, _Finite], ...] | None = Field(None, min_length=1)
+    joystick: dict[str, Any] | None = None
 
 
 class ObjectiveConfig(_Strict):

@@ -35,7 +35,7 @@ def base_sweep(tune_cfg, where: str = "<config>") -> dict:
     pert = tune_cfg.perturbations
     if content is None:
         content = {k: v for k, v in (("fixed", pert.fixed), ("grid", pert.grid), ("random", pert.random),
-                                     ("factors", pert.factors)) if v}
+                                     ("factors", pert.factors), ("joystick", pert.joystick)) if v}
         content.setdefault("controller", {"kind": "walking"})
     return dict(content)
 
@@ -123,8 +123,17 @@ class LabEvaluator:
             if self.commands is not None:
                 vx, vy = self.commands[i % len(self.commands)]
                 p["command.vx"], p["command.vy"] = float(vx), float(vy)
+            elif cfg.joystick is not None:
+                p[lab_sweep.JOYSTICK_DRAW] = i  # every candidate's copy of draw i walks the same schedule
             out.append(p)
         return cfg, out
+
+    @staticmethod
+    def samples(draws: list[dict], candidates: dict) -> list[dict]:
+        """The C x P sample dicts of one evaluation: candidate c's values on every draw, candidate-major."""
+        names = list(candidates)
+        C = len(next(iter(candidates.values())))
+        return [{**p, **{k: float(np.asarray(candidates[k])[c]) for k in names}} for c in range(C) for p in draws]
 
     def __call__(self, candidates: dict, *, seed: int, n_perturbations: int, horizon: float) -> dict:
         names = list(candidates)
@@ -132,12 +141,7 @@ class LabEvaluator:
         P = int(n_perturbations)
         fixed_tuned = {k: float(np.asarray(candidates[k])[0]) for k in names}
         cfg, draws = self.draws(seed, P, horizon, fixed_tuned)
-        samples = []
-        for c in range(C):
-            for p in draws:
-                q = dict(p)
-                q.update({k: float(np.asarray(candidates[k])[c]) for k in names})
-                samples.append(q)
+        samples = self.samples(draws, candidates)
         noise = lab_sweep.seeds(cfg)["noise"]
         size = C * P
         width = min(int(self.chunk), size) if self.chunk else size
