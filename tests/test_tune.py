@@ -407,6 +407,10 @@ def _with_param(**kw) -> dict:
     (fake_config(perturbations={"sweep": "configs/walk_robustness_cpu.yaml", "grid": {"push.force": [0]}}),
      "perturbations.grid", "either sweep or inline"),
     (fake_config(perturbations={"commands": [[0.0, 0.1, 0.2]]}), "perturbations.commands[0]", "at most 2"),
+    (fake_config(perturbations={"sweep": "configs/walk_robustness_cpu.yaml", "joystick": {"hold": 1.0}}),
+     "perturbations.joystick", "either sweep or inline"),
+    (fake_config(perturbations={"commands": [[0.0, 0.1]], "joystick": {"hold": 1.0}}), "perturbations.joystick",
+     "either commands or joystick"),
     (fake_config(start="no_such_params.json"), "start", "parameter file not found"),
     (fake_config(validation__every=0), "validation.every", "greater than or equal to 1"),
     ({**fake_config(), "iterations": 3}, "iterations", "unknown key; expected one of"),
@@ -514,7 +518,8 @@ def test_best_params_file_walks_the_evaluated_parameters(tmp_path):
         np.testing.assert_array_equal(np.asarray(getattr(evaluated, name))[0], np.asarray(getattr(walked, name)),
                                       err_msg=name)
     np.testing.assert_allclose(np.asarray(walked.kp), 2.0 * np.asarray(paper.kp), rtol=1e-6)
-    assert float(walked.ff_adapt_gain) == 6.0 and float(walked.command_rate[1]) == np.float32(PRESETS["robust"]["controller.command_rate[y]"])
+    assert float(walked.ff_adapt_gain) == 6.0  # the candidate's; the preset's untuned values kept:
+    assert float(walked.command_rate[1]) == np.float32(PRESETS["robust"]["controller.command_rate[y]"])
 
 
 def _fake_run(d: Path, survived_at: dict) -> Path:

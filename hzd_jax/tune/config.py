@@ -3,7 +3,7 @@
     params:        lab parameter name -> {low, high, scale: log | linear, start}
     start:         a preset name ('paper') or a parameter file (.json, the format of best_params.json)
     perturbations: `sweep: PATH` (a sweep config whose fixed / grid / random / factors describe the
-                   perturbations) or inline fixed / grid / random / factors, plus `commands` [[vx, vy], ...]
+                   perturbations) or inline fixed / grid / random / factors / joystick, plus `commands` [[vx, vy], ...]
     objective:     weights of the per-rollout metrics (time_frac, survived rewarded; vel_rmse, torque_rms,
                    cot penalized)
     optimizer:     optax optimizer, learning-rate schedule, ES population, horizon, sigma, seed
@@ -324,10 +324,14 @@ def _semantic_checks(cfg: TuneConfig, where: str) -> None:
                               f"got {p.start!r}")
     pert = cfg.perturbations
     if pert.sweep is not None:
-        inline = [k for k in ("fixed", "grid", "factors") if getattr(pert, k)] + (["random"] if pert.random else [])
+        inline = ([k for k in ("fixed", "grid", "factors") if getattr(pert, k)] + (["random"] if pert.random else [])
+                  + (["joystick"] if pert.joystick else []))
         if inline:
             raise ConfigError(f"{at('perturbations.' + inline[0])}: 'perturbations.sweep' already names the "
-                              f"perturbations; give either sweep or inline fixed/grid/random/factors")
+                              f"perturbations; give either sweep or inline fixed/grid/random/factors/joystick")
+    if pert.commands is not None and pert.joystick:
+        raise ConfigError(f"{at('perturbations.joystick')}: 'perturbations.commands' already sets constant commands; "
+                          "give either commands or joystick")
     if not any(getattr(cfg.objective, k) > 0 for k in METRIC_SIGN):
         raise ConfigError(f"{at('objective')}: expected at least one weight > 0 among {list(METRIC_SIGN)}")
     opt = cfg.optimizer
