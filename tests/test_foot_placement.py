@@ -144,7 +144,8 @@ def test_speed_ramp_blends_between_the_paper_regulator_and_the_full_weight(mj_mo
 
 def test_foot_placement_integral(mj_model, setup):
     """fp_ki: 0 leaves the step bit for bit; otherwise Delta moves by fp_ki times the step's new leaky velocity
-    integral v_int = acc_decay v_int_0 + dt (v~ - v^d) (no bound active), on each axis separately."""
+    integral v_int = acc_decay v_int_0 + dt (v~ - v^d) (no bound active), on each axis separately, bounded by
+    fp_int_limit."""
     nominal, ctl, lib, step = setup
     f = jnp.float32
     base = Params.default(nominal, command=(0.4, 0.2)).replace(
@@ -165,3 +166,6 @@ def test_foot_placement_integral(mj_model, setup):
         d0, d1 = np.asarray(info0.delta, float), np.asarray(info1.delta, float)
         assert np.all(np.abs(d1 - d0) > 1e-3)  # the integral moves the foot here (the test can fail)
         np.testing.assert_allclose(d1 - d0, [0.3, 0.7] * v_int, atol=2e-6)
+        lim = np.array([0.5, 0.25]) * np.abs([0.3, 0.7] * v_int)  # anti-windup: the integral's share bounded
+        d2 = np.asarray(step(ki.replace(fp_int_limit=jnp.asarray(lim, f)), cs, obs, lib)[2].delta, float)
+        np.testing.assert_allclose(d2 - d0, np.clip([0.3, 0.7] * v_int, -lim, lim), atol=2e-6)

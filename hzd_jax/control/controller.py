@@ -174,8 +174,8 @@ def _pytree(cls):
 
 #: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
-                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_ki", "fp_limit", "acc_kp", "acc_kv", "acc_ki",
-                                            "command_rate", "command_ff", "step_rate_weight")}}
+                 **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_ki", "fp_int_limit", "fp_limit", "acc_kp", "acc_kv",
+                                            "acc_ki", "command_rate", "command_ff", "step_rate_weight")}}
 ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")},
                       "fp_model_speed": ("lo", "hi")})
 
@@ -190,6 +190,7 @@ class Params:
     fp_ki: (2,) foot-placement integral gain [-]: Delta_paper += fp_ki * v_int (CtrlState.v_int, the leaky
         integral of v~ - v^d that the acceleration regulator uses, decay acc_decay), so that a steady velocity
         error moves the foot until it is gone; 0 (default): off
+    fp_int_limit: (2,) anti-windup bound on that term, |fp_ki v_int| <= fp_int_limit [m]; default 1.0 (never binds)
     fp_limit: (2,) bound on |Delta| [m]
     acc_kp: (2,) [1/s^2], acc_kv: (2,) [1/s], acc_ki: (2,) [1/s^2]: acceleration regulator
     acc_decay: () integral decay gamma per control step
@@ -249,6 +250,7 @@ class Params:
     fp_kp: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
     fp_kd: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "s"})
     fp_ki: jax.Array = dataclasses.field(metadata={"range": (0, 5), "unit": "-"})
+    fp_int_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     fp_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "m"})
     acc_kp: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s^2"})
     acc_kv: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
@@ -287,7 +289,8 @@ class Params:
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
         a = lambda x: jnp.asarray(np.asarray(x, float), dtype)  # noqa: E731
         return cls(kp=a(PAPER_KP), kd=a(PAPER_KD), command=a(command), fp_kp=a(FP_KP), fp_kd=a(FP_KD),
-                   fp_ki=a((0.0, 0.0)), fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP), acc_kv=a(PAPER_ACC_KV),
+                   fp_ki=a((0.0, 0.0)), fp_int_limit=a((1.0, 1.0)), fp_limit=a((0.3, 0.3)), acc_kp=a(PAPER_ACC_KP),
+                   acc_kv=a(PAPER_ACC_KV),
                    acc_ki=a(PAPER_ACC_KI), acc_decay=a(PAPER_DECAY), torque_limit=a(nominal.ctrl_limit),
                    impact_height=a(IMPACT_HEIGHT), impact_tau_min=a(0.5), tau_max=a(1.0),
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
@@ -514,7 +517,8 @@ class WalkingController:
 
         # ---- 3-4. foot placement and outputs
         v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
-        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last) + params.fp_ki * v_int
+        delta_int = jnp.clip(params.fp_ki * v_int, -params.fp_int_limit, params.fp_int_limit)  # anti-windup
+        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last) + delta_int
         z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
         delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
                                          params.fp_model_gain)
