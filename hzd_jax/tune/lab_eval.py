@@ -59,14 +59,16 @@ class LabEvaluator:
         # the start's preset and the start file's other values hold for every candidate, as fixed values on the
         # paper's parameters: a tuned name replaces the preset's value (a tuned scale the preset's scale), as in
         # the parameter file the run writes (lab.controller.read_params_file), so best_params.json walks what was
-        # evaluated
+        # evaluated; a value the perturbations set or draw is theirs, as when the preset lay beneath their axes
         from ..lab.controller import preset_overrides
         from .config import start_file
 
         pf = start_file(tune_cfg, where)
         preset = pf.preset_of if pf is not None else tune_cfg.start
         start = {**preset_overrides(preset, f"{where}: key 'start'"), **(pf.params if pf is not None else {})}
-        self.start_fixed = {k: v for k, v in start.items() if k not in self.names}
+        perturbed = {k for section in ("fixed", "grid", "factors") for k in (base.get(section) or {})}
+        perturbed |= set(((base.get("random") or {}).get("axes") or {}))
+        self.start_fixed = {k: v for k, v in start.items() if k not in self.names and k not in perturbed}
         self.base = base
         for name in self.names:
             try:
