@@ -78,3 +78,22 @@ def test_torque_margin_scales_the_motor_bounds(mj_model):
     i, shape = prob.vars.blocks["u0"]
     ub = np.concatenate(prob.vars.ub)[i:i + int(np.prod(shape))].reshape(shape, order="F")
     np.testing.assert_allclose(ub, 0.8 * lim[:, None] * np.ones(shape))
+
+
+def test_joint_margin_narrows_the_motor_joint_ranges_only(mj_model):
+    base, _ = optimize._problem(True, optimize.problem_options({}), True)
+    prob, _ = optimize._problem(True, optimize.problem_options({"joint_margin": 0.05}), True)
+    rng = mj_model.jnt_range[1:]
+    motor = np.array([j in spec.ACTUATED_JOINTS for s in spec.SIDES for j in spec.LEG_JOINTS])
+    for block in ("q0", "qpost0"):
+        i, shape = prob.vars.blocks[block]
+        n = int(np.prod(shape))
+        for p, want_lo, want_hi in ((base, rng[:, 0], rng[:, 1]),
+                                    (prob, rng[:, 0] + 0.05 * motor, rng[:, 1] - 0.05 * motor)):
+            lb = np.concatenate(p.vars.lb)[i:i + n].reshape(shape, order="F")
+            ub = np.concatenate(p.vars.ub)[i:i + n].reshape(shape, order="F")
+            lb, ub = lb.reshape(22, -1), ub.reshape(22, -1)
+            np.testing.assert_allclose(lb[6:], np.broadcast_to(want_lo[:, None], lb[6:].shape))
+            np.testing.assert_allclose(ub[6:], np.broadcast_to(want_hi[:, None], ub[6:].shape))
+    with pytest.raises(ValueError, match="joint_margin"):
+        optimize._problem(True, optimize.problem_options({"joint_margin": 0.5}), True)

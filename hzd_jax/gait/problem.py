@@ -31,7 +31,7 @@ Constraints (per domain with stance s, swing w):
                    old stance springs' deflection, ~2.4 cm; the real foot lifts as they extend).
   posture          optional (ProblemOptions, off by default): pelvis height <= pelvis_height_max,
                    |pelvis pitch| <= pelvis_pitch_max, stance leg length in stance_leg_length,
-                   |u| <= torque_margin x the motor limits
+                   |u| <= torque_margin x the motor limits, motor joints joint_margin inside their ranges
 Cost: integral of c_u |u_joint|^2 + c_phi . phi_b^2 (eq. 15), c_u = 1e-4, c_phi = (20, 1, 30),
 plus a small smoothness regulariser on the node accelerations (ProblemOptions.c_da).
 
@@ -80,6 +80,10 @@ class ProblemOptions:
     #: fraction of the motor torque limits the plan may use (1.0: the limits): headroom for feedback.
     #: A crouched gait at (0.5, 0) planned the knee at its 12.2 N m limit mid-stance (measured).
     torque_margin: float = 1.0
+    #: distance [rad] the plan keeps from both ends of every motor joint's range (0: the ranges):
+    #: headroom for feedback. Every shipped straight-legged gait plans the knee at its straight
+    #: stop and the fast ones the hip roll within 0.05 rad of its range (measured).
+    joint_margin: float = 0.0
     clearance_min: float = 0.14
     impact_velocity: tuple = (-0.40, -0.10)
     step_width: tuple = (0.14, 0.35)
@@ -197,8 +201,12 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
     domains = ("left",) if symmetric else ("left", "right")
     V, C = VarSet(), ConSet()
     pmax = opts.pelvis_pitch_max
-    qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -pmax, -0.5, joint_range[:, 0]]
-    qhi = np.r_[np.inf, np.inf, opts.pelvis_height_max, 0.5, pmax, 0.5, joint_range[:, 1]]
+    motor = np.array([j in spec.ACTUATED_JOINTS for s in spec.SIDES for j in spec.LEG_JOINTS])
+    jr = joint_range + opts.joint_margin * np.where(motor, 1.0, 0.0)[:, None] * np.array([1.0, -1.0])
+    if np.any(jr[:, 0] >= jr[:, 1]):
+        raise ValueError(f"joint_margin {opts.joint_margin} leaves a motor joint no range")
+    qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -pmax, -0.5, jr[:, 0]]
+    qhi = np.r_[np.inf, np.inf, opts.pelvis_height_max, 0.5, pmax, 0.5, jr[:, 1]]
     qdot = wm.qdot.map(N)
     cost = 0
     D = {}
