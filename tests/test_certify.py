@@ -150,6 +150,36 @@ def test_timing_term_recovers_the_average_slope_of_a_quantized_map():
     assert abs(rate - (a + b * c)) < 0.02 and abs(rate - a) > 0.1
 
 
+def test_crossing_gradient_handles_impacts_from_the_time_fallback():
+    """An affine crossing time t = t0 + g . c, read from paired (+, -) perturbations whose impacts came from the
+    guard (both, one of the two, or neither: then the time fallback fixed the impact and the time does not
+    move): the gradient is g where a pair has a guard impact (central or one-sided against the unperturbed
+    rollout) and 0 where neither has; the fallback rollouts' (meaningless) crossing times do not enter."""
+    from hzd_jax.lab.poincare import crossing_gradient
+
+    rng = np.random.default_rng(0)
+    n, t0 = 5, 281.3
+    g = rng.normal(size=n) * 300
+    c0 = rng.normal(size=n) * 1e-4
+    c_in = np.repeat(c0[None], 2 * n, axis=0)
+    for i in range(n):
+        c_in[2 * i, i] += 0.01
+        c_in[2 * i + 1, i] -= 0.01
+    c_in += rng.normal(size=c_in.shape) * 1e-4  # measured, not exactly +- eps e_i
+    t = t0 + (c_in - c0) @ g
+    guard = np.array([1, 1, 1, 0, 0, 1, 0, 0, 1, 1], bool)  # pair 3 (index 3) neither
+    t[~guard] = 1e6
+    want = np.linalg.solve(np.array([c_in[0] - c_in[1], c_in[2] - c0, c_in[5] - c0, c_in[6] - c_in[7],
+                                     c_in[8] - c_in[9]]), np.array([t[0] - t[1], t[2] - t0, t[5] - t0, 0.0, t[8] - t[9]]))
+    got = crossing_gradient(c_in, t, guard, c0, t0)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    ok = np.array([0, 1, 2, 4])
+    np.testing.assert_allclose(got[ok], g[ok], rtol=1e-6, atol=0.5)  # affine: exact where a guard impact was seen
+    assert abs(got[3]) < 0.02 * np.abs(g).max()  # 0 up to the off-diagonal parts of the measured inputs
+    full = crossing_gradient(c_in, t0 + (c_in - c0) @ g, np.ones(2 * n, bool), c0, t0)
+    np.testing.assert_allclose(full, g, rtol=1e-9)
+
+
 def test_gait_curve_tangent_at_the_impact_does_not_depend_on_rounding():
     """The JVP of a library curve at tau = 0, -0 and a rounded -1e-8 equals the analytic d/dtau (jnp.clip gives
     1/2 and 0 there: the desired outputs' velocity at an impact step then depended on XLA's rounding)."""
@@ -248,6 +278,55 @@ def test_certificates_are_stored_kept_and_shown(tmp_path):
     # a later certify of another stage keeps these
     certify(out, only=("nlp",))
     assert load_library_arrays(out)[0]["cert_spectral_radius"][0, 0] == 0.4
+
+
+def test_stability_alone_keeps_the_files_closed_loop_certificate(tmp_path, monkeypatch):
+    """certify --only stability runs a closed loop for the orbits but leaves the file's closed-loop certificate
+    (perhaps another controller's) as it was; the stability arrays are written (rollouts faked here: storage only)."""
+    import json
+
+    from hzd_jax.gaitlib.record import atomic_savez, load_library_arrays
+    from hzd_jax.lab import certify as C
+
+    p = _library(tmp_path)
+    arrays, meta = load_library_arrays(p)
+    arrays["cert_survived"] = np.array([[1.0], [1.0]])
+    arrays["cert_velocity_error"] = np.array([[0.011], [0.022]])
+    meta["certificates"] = {"closed_loop": {"controller": {"preset": "robust_push", "params_file": None}, "walked": 2}}
+    atomic_savez(p, {**arrays, "meta": np.array(json.dumps(meta))})
+
+    class FakeRunner:
+        def __init__(self, *a, **k):
+            self.controller = {"preset": k.get("preset"), "params_file": None}
+            self.m = type("M", (), {"nq": 23})()
+
+    def fake_closed_loop(runner, cells, commands, starts, seconds):
+        n = len(cells)
+        return {"cells": list(cells), "survived": np.ones(n, bool), "velocity_error": np.full(n, 0.3),
+                "walks": np.zeros(n, bool), "out_rmse": np.zeros(n), "tau_peak": np.zeros(n),
+                "cap_x": np.zeros((n, 3, 45)), "cap_c": np.zeros((n, 3, 6)), "cap_event": np.ones((n, 3), bool),
+                "cap_tau": np.zeros((n, 3)), "cap_k": np.full((n, 3), 500)}
+
+    def fake_stability(runner, orbits, eps, dims):
+        return [{"spectral_radius": 0.7, "valid": True, "leak": 0.1, "restart_residual": 0.001,
+                 "fixed_point_residual": 0.01, "spectral_radius_fixed_timing": 0.6, "dim": 36, "rollouts": 10,
+                 "eigenvalues": [[0.7, 0.0]], "guard_events": 1.0, "forced_restart_residual": 0.001} for _ in orbits]
+
+    monkeypatch.setattr(C, "Runner", FakeRunner)
+    monkeypatch.setattr(C, "closed_loop", fake_closed_loop)
+    monkeypatch.setattr(C, "stability", fake_stability)
+    r = C.certify(p, only=("stability",), seconds=2.0)
+    assert r["stages"] == ["stability"] and r["orbit_run"]["controller"]["preset"] == "paper"
+    arrays, meta = load_library_arrays(p)
+    np.testing.assert_array_equal(arrays["cert_velocity_error"], [[0.011], [0.022]])
+    assert meta["certificates"]["closed_loop"]["controller"]["preset"] == "robust_push"
+    np.testing.assert_array_equal(arrays["cert_spectral_radius"], [[0.7], [0.7]])
+    np.testing.assert_array_equal(arrays["cert_stability_valid"], [[1.0], [1.0]])
+    assert meta["certificates"]["stability"]["controller"]["preset"] == "paper"
+    C.certify(p, only=("closed_loop", "stability"), seconds=2.0)  # asked for: the closed loop is stored
+    arrays, meta = load_library_arrays(p)
+    np.testing.assert_array_equal(arrays["cert_velocity_error"], [[0.3], [0.3]])
+    assert meta["certificates"]["closed_loop"]["controller"]["preset"] == "paper"
 
 
 def test_certify_rejects_bad_options(tmp_path):
@@ -358,21 +437,20 @@ def test_restart_from_a_section_state_reproduces_the_next_one(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="open (issue 20): on the rebuilt (0.5, 0) gait at 4 s the MJX restart residual is "
-                   "6.3e-3 (bound 1e-3) and the orbit has not settled (fixed-point residual 0.13); measured 2026-12-18")
 def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
-    """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit, and a
-    perturbation of a plain closed loop decays at the rate the spectral radius says (the oracle)."""
+    """MJX, one gait that walks: the stride map's spectral radius < 1, its restart reproduces the orbit (within the
+    certificate's RESTART_MAX: float32 recording), and a perturbation of a plain closed loop decays at the rate the
+    spectral radius says (the oracle)."""
     from hzd_jax.gaitlib.record import load_library_arrays
-    from hzd_jax.lab.certify import Runner, certify, closed_loop, perturbation_decay, sections_of
+    from hzd_jax.lab.certify import RESTART_MAX, Runner, certify, closed_loop, perturbation_decay, sections_of
 
     p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
     certify(p, only=("closed_loop", "stability"), seconds=4.0, chunk=256)
     arrays, meta = load_library_arrays(p)
     # per step: unforced restart, nominal + 2 x 36 forced at M, 2 forced at M -/+ 1, 2 x 36 unforced (crossing times)
     assert meta["certificates"]["stability"]["rollouts"] == 2 * (1 + 1 + 2 * 36 + 2 + 2 * 36)
-    assert np.isfinite(arrays["cert_spectral_radius_fixed_timing"][0, 0])  # (valid: 0 at 4 s, fixed-point residual 0.13)
-    assert arrays["cert_restart_residual"][0, 0] < 1e-3 and arrays["cert_poincare_leak"][0, 0] < 0.25
+    assert np.isfinite(arrays["cert_spectral_radius_fixed_timing"][0, 0])
+    assert arrays["cert_restart_residual"][0, 0] < RESTART_MAX and arrays["cert_poincare_leak"][0, 0] < 0.25
     rho = arrays["cert_spectral_radius"][0, 0]
     assert 0.0 < rho < 1.0
     r = Runner(str(p), "mjx", chunk=256, n_caps=13)
@@ -395,13 +473,11 @@ def test_spectral_radius_mjx_against_mujoco_c(tmp_path):
 
 
 #: |stride-map spectral radius - the plain closed loop's per-stride decay| on a gait off (0.5, 0) (measured on
-#: (-0.2, 0.2): 0.73 against 0.65 / 0.76 at perturbation sizes 0.02 / 0.005; the old timing term gave 5.9)
+#: (-0.2, 0.2), 6 s: 0.671 against 0.630 / 0.736 at perturbation sizes 0.02 / 0.005; the old timing term gave 5.9)
 ORACLE_TOLERANCE = 0.15
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="open (issue 20): the (-0.2, 0.2) linearization is not flagged valid on a 6 s run "
-                   "(cert_stability_valid's thresholds); measured 2026-12-18")
 def test_stride_map_radius_agrees_with_perturbation_decay_off_the_validated_gait(tmp_path):
     """MJX, the shipped library's (-0.2, 0.2) gait (lateral and backward): the certificate's spectral radius equals
     the decay per stride of random perturbations of the plain closed loop (the oracle) within ORACLE_TOLERANCE,

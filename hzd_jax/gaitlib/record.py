@@ -62,7 +62,7 @@ CERT_ARRAYS = {
     "cert_spectral_radius_fixed_timing": "the same without the impact-timing term (impact at the nominal control step) [-]",
     "cert_stability_valid": "the stride map's linearization is trusted: leak, restart and fixed-point residuals within bounds (1/0)",
     "cert_fixed_point_residual": "distance of the closed loop's last two left-stance section states (reduced coordinates)",
-    "cert_poincare_leak": "largest relative part of a perturbed image outside the reduced coordinates",
+    "cert_poincare_leak": "part of the perturbed images outside the reduced coordinates (root-sum-square, relative)",
     "cert_restart_residual": "unperturbed one-step restart against the recorded next section state (reduced coordinates)",
 }
 

@@ -51,13 +51,15 @@ RECORD_HZ = 10
 #: Length of a one-step stability rollout [s] (a step ends by the time fallback, tau_max = 1, at 0.4 s).
 ONE_STEP_SECONDS = 0.5
 #: The Poincaré section: this many control steps after the controller's impact (the impact transient over,
-#: the new stance foot flat, the old one lifted; hzd_jax.lab.poincare).
-SECTION_STEPS = 40
+#: the new stance foot flat and still, the old one lifted; hzd_jax.lab.poincare). At 40 the fast gaits' new
+#: stance foot still pitched and yawed, outside the chart (measured: (1.0, 0.1) radius 8.9 at 40, 0.77 at 120,
+#: 0.82 at 200, oracle 0.70-0.74).
+SECTION_STEPS = 120
 #: Finite-difference step of the stride map (positions [m, rad]; velocities 5x): above the closed loop's jitter
 #: (a float32-rounding change of a section state moves the next one by ~5e-3 through the touch-down; at 1e-3
 #: the Jacobian was noise: MuJoCo C spectral radius 0.99 against MJX 1.08, top eigenvector not reproduced).
 EPS = 1e-2
-#: Validity of a stride-map certificate (cert_stability_valid): the largest leak of a perturbed image out of the
+#: Validity of a stride-map certificate (cert_stability_valid): the leak of the perturbed images out of the
 #: reduced coordinates, the unforced restart residual and the fixed-point residual (reduced coordinates).
 LEAK_MAX = 0.25
 RESTART_MAX = 0.02
@@ -356,7 +358,8 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
     ones unforced (their guard crossing times: hzd_jax.lab.poincare's timing term), all of all orbits in
     one batched call. dims < 36 restricts the differences to the
     first dims coordinates of each chart (a sub-block of the map: a test of the machinery only)."""
-    from .poincare import Chart, default_eps, jacobian, perturbations, stride_spectrum, timing_jacobian
+    from .poincare import (Chart, crossing_gradient, default_eps, jacobian, perturbations, stride_spectrum,
+                           timing_jacobian)
 
     eps_scale = EPS if eps_scale is None else eps_scale
     m = runner.m
@@ -398,10 +401,11 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
         # left chart (the same as the left step's input: J_right @ J_left maps the left chart to itself)
         nxt = charts[(g, "right" if side == "left" else "left")]
         ok = cols["survived"][sl] & (ex["cap_k"][sl, 0] >= 0)
-        outs = [nxt.coords(x[:23], x[23:], cc) for x, cc in zip(ex["cap_x"][sl, 0], ex["cap_c"][sl, 0])]
-        c_out = np.array([a for a, _ in outs])
+        outs = [nxt.split(x[:23], x[23:], cc) for x, cc in zip(ex["cap_x"][sl, 0], ex["cap_c"][sl, 0])]
+        c_out = np.array([a for a, _, _ in outs])
         tau = np.asarray(ex["cap_tau"][sl, 0], float)
         c_in = np.array([ch.coords(*p)[0] for p in pts[1:]])
+        c_in0 = ch.coords(*pts[0])[0]
         ref, _ = nxt.coords(z_next["q"], z_next["qd"], z_next["c"])
         P = slice(2, 1 + len(pts))  # the perturbed rollouts, impact forced at M
         F = 1 + len(pts)  # the two with the impact forced at M -/+ 1, then the plain closed loop's
@@ -413,15 +417,17 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
             # the guard crossing's continuous time [control steps] where the perturbed closed loop really
             # crosses (interpolated between the two control steps around its own impact)
             t_cross = (ex["cap_k"][U, 0] - SECTION_STEPS + tau[U]).astype(float)
-            dtau = jacobian(c_in, t_cross[:, None])[0]
+            dtau = crossing_gradient(c_in, t_cross, ex["cap_event"][U, 0], c_in0, M + z_next["tau"])
             J = timing_jacobian(J_fixed, dtau, c_out[F], c_out[F + 1])
             d.update(J_plain=jacobian(c_in, c_out[U]), dtau_forced=jacobian(c_in, tau[P, None])[0],
                      timing_events=float(np.mean(ex["cap_event"][U, 0])),
                      dz_dM=0.5 * (c_out[F + 1] - c_out[F]))
         else:
             dtau, J = np.zeros(n), J_fixed
-        per[(g, side)] = dict(ok=bool(ok.all()), J=J, dtau=dtau, leak=float(max(lk for _, lk in outs[2:F])),
-                              leaks=np.array([lk for _, lk in outs]),
+        out_n, tot_n = np.array([o for _, o, _ in outs[2:F]]), np.array([t for _, _, t in outs[2:F]])
+        per[(g, side)] = dict(ok=bool(ok.all()), J=J, dtau=dtau,
+                              leak=float(np.sqrt((out_n ** 2).sum() / max((tot_n ** 2).sum(), 1e-300))),
+                              leaks=np.array([o / t if t > 0 else 0.0 for _, o, t in outs]),
                               restart=float(np.linalg.norm(c_out[0] - ref)),
                               forced=float(np.linalg.norm(c_out[1] - ref)), events=float(timed), **d)
     out = []
@@ -453,10 +459,11 @@ def _rows(n_pts: int, timed: bool) -> int:
 
 
 def trusted(s: dict) -> bool:
-    """Whether a `stability` result's linearization is trusted: its rollouts valid, every perturbed closed loop's
-    impact from the guard (a crossing time to differentiate), leak <= LEAK_MAX, restart residual <= RESTART_MAX
-    and fixed-point residual <= FIXED_POINT_MAX."""
-    return bool(s["valid"] and s["timing_events"] == 1.0 and s["leak"] <= LEAK_MAX
+    """Whether a `stability` result's linearization is trusted: its rollouts valid, leak <= LEAK_MAX, restart
+    residual <= RESTART_MAX and fixed-point residual <= FIXED_POINT_MAX. (Perturbed closed loops whose impact came
+    from the time fallback enter the timing term as `poincare.crossing_gradient` says; their share is
+    `timing_events`.)"""
+    return bool(s["valid"] and s["leak"] <= LEAK_MAX
                 and s["restart_residual"] <= RESTART_MAX and s["fixed_point_residual"] <= FIXED_POINT_MAX)
 
 
@@ -580,8 +587,11 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     bad = [s for s in only if s not in STAGES]
     if bad:
         raise CertifyError(f"--only: unknown stage(s) {bad}; expected a subset of {list(STAGES)}")
-    if "stability" in only and "closed_loop" not in only:
-        only = only + ("closed_loop",)  # the orbit's section states come from the closed-loop run
+    # the orbit's section states come from a closed-loop run; its certificate is stored only when asked for (the
+    # file's may be another controller's)
+    keep_closed_loop = "closed_loop" in only
+    if "stability" in only and not keep_closed_loop:
+        only = only + ("closed_loop",)
     if not seconds > 0:
         raise CertifyError(f"--seconds must be positive, got {seconds}")
     library = Path(library)
@@ -604,7 +614,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         cert[name] = a if dtype is float else a.astype(str)
 
     cmeta = dict((meta.get("certificates") or {}))
-    summary = {"library": str(library), "gaits": len(cells), "stages": list(only), "seconds": seconds}
+    summary = {"library": str(library), "gaits": len(cells), "seconds": seconds,
+               "stages": [s for s in only if s != "closed_loop" or keep_closed_loop]}
     runner = None
     if "nlp" in only:
         from ..model import assets
@@ -627,16 +638,19 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         starts = [_start(arrays, i, j, runner.m.nq) for i, j in cells]
         t1 = time.perf_counter()
         cl = closed_loop(runner, cells, commands, starts, seconds)
-        put("cert_survived", cl["survived"].astype(float))
-        put("cert_velocity_error", cl["velocity_error"])
-        put("cert_output_rms", cl["out_rmse"])
-        put("cert_tau_peak", cl["tau_peak"])
-        cmeta["closed_loop"] = {"seconds": seconds, "engine": engine, "rollouts": len(cells), "controller": runner.controller,
-                                "velocity_tolerance": VELOCITY_TOLERANCE, "wall_seconds": time.perf_counter() - t1,
-                                "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
-                                "count": len(cells), "worst_velocity_error": _nanmax(cl["velocity_error"])}
-        say(f"closed loop: {cmeta['closed_loop']['walked']}/{len(cells)} walk {seconds:g} s within "
-            f"{VELOCITY_TOLERANCE} m/s (worst {cmeta['closed_loop']['worst_velocity_error']})")
+        rec = {"seconds": seconds, "engine": engine, "rollouts": len(cells), "controller": runner.controller,
+               "velocity_tolerance": VELOCITY_TOLERANCE, "wall_seconds": time.perf_counter() - t1,
+               "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
+               "count": len(cells), "worst_velocity_error": _nanmax(cl["velocity_error"])}
+        if keep_closed_loop:
+            put("cert_survived", cl["survived"].astype(float))
+            put("cert_velocity_error", cl["velocity_error"])
+            put("cert_output_rms", cl["out_rmse"])
+            put("cert_tau_peak", cl["tau_peak"])
+            cmeta["closed_loop"] = rec
+        summary["orbit_run"] = rec
+        say(f"closed loop: {rec['walked']}/{len(cells)} walk {seconds:g} s within "
+            f"{VELOCITY_TOLERANCE} m/s (worst {rec['worst_velocity_error']})")
     if "stability" in only:
         ok = [k for k in range(len(cells)) if cl["survived"][k] and (cl["cap_k"][k] >= 0).all()]
         secs = [(sections_of(cl)[k], commands[k]) for k in ok]
@@ -658,7 +672,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
                 v[k] = s[key]
             put(name, v)
         n_dir = st[0]["dim"] if st else 0
-        cmeta["stability"] = {"controller": runner.controller,
+        cmeta["stability"] = {"controller": runner.controller, "orbit_seconds": seconds,
             "map": "stride (left step then right step), each step's Jacobian by central differences",
             "section": f"{SECTION_STEPS} control steps after the controller's impact",
             "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",

@@ -1,8 +1,11 @@
 """The step-to-step (Poincaré) return map of the closed loop, linearized by finite differences (NumPy + MuJoCo C).
 
-The section is a fixed phase of the controller's step: SECTION_STEPS (40) control steps after the
+The section is a fixed phase of the controller's step: SECTION_STEPS (120) control steps after the
 controller declares an impact (hzd_jax.lab.certify), when the impact transient is over, the new stance
-foot is flat on the ground and the old one is in the air (measured on (0.5, 0): it lifts within 13 ms).
+foot is flat and still on the ground and the old one is in the air (measured: the old foot lifts within
+13 ms at (0.5, 0); at 40 ms the new stance foot of (1.0, 0.1) still pitched and yawed at 0.15-0.21 rad/s,
+which the chart holds fixed). The multipliers do not depend on the section's phase (measured at 120 and
+200: (0.5, 0) 0.739 / 0.737, (1.0, 0.1) 0.77 / 0.82).
 A section state is a state of the sampled closed loop *on the control grid*, so a rollout restarted
 from it reproduces the run (the restart residual of the certificate):
 
@@ -41,7 +44,9 @@ ground, directions whose multiplier is 1 by symmetry):
 then projected back onto the constraints (Gauss-Newton on the position constraints, minimum-norm
 velocity correction), and its coordinates are *measured* (E^T of its difference to z*), so the
 Jacobian J = dOut dIn^-1 of central differences does not assume the projection is exact. The
-deviation of an output state outside span(E) is reported as `leak`.
+deviation of the perturbed output states outside span(E) is reported as `leak` (root-sum-square over
+the images relative to theirs: one image that a strongly contracting direction brings near the orbit is
+otherwise all float32 jitter).
 """
 
 from __future__ import annotations
@@ -156,12 +161,17 @@ class Chart:
         mujoco.mj_differentiatePos(self.m, dq, 1.0, self.q, q)
         return np.r_[dq, qd - self.qd, np.asarray(c, float) - self.c]
 
-    def coords(self, q, qd, c) -> tuple[np.ndarray, float]:
-        """(reduced coordinates (dim,), leak: the relative size of the part outside span(E))."""
+    def split(self, q, qd, c) -> tuple[np.ndarray, float, float]:
+        """(reduced coordinates (dim,), size of the part of the difference to the chart's state outside span(E),
+        size of the whole difference)."""
         dlt = self.delta(q, qd, c)
         a = self.E.T @ dlt
-        n = np.linalg.norm(dlt)
-        return a, float(np.linalg.norm(dlt - self.E @ a) / n) if n > 0 else 0.0
+        return a, float(np.linalg.norm(dlt - self.E @ a)), float(np.linalg.norm(dlt))
+
+    def coords(self, q, qd, c) -> tuple[np.ndarray, float]:
+        """(reduced coordinates (dim,), leak: the relative size of the part outside span(E))."""
+        a, out, n = self.split(q, qd, c)
+        return a, out / n if n > 0 else 0.0
 
     def point(self, a, project: bool = True):
         """(q, qd, c) of the state at reduced coordinates a (dim,); with project, moved back onto the
@@ -221,6 +231,27 @@ def jacobian(c_in: np.ndarray, c_out: np.ndarray) -> np.ndarray:
     return np.linalg.solve(dI[:, :n], dO).T
 
 
+def crossing_gradient(c_in: np.ndarray, t: np.ndarray, guard: np.ndarray, c0: np.ndarray, t0: float) -> np.ndarray:
+    """Gradient (n,) of the guard crossing time from the perturbed closed loops: c_in (2n, n_in) their inputs'
+    coordinates, rows paired (+, -), t (2n,) their crossing times, guard (2n,) whether their impact came from
+    the guard; c0 (n_in,), t0: the unperturbed one's (from the guard). A pair with one impact from the time
+    fallback gives the one-sided difference of its other one against the unperturbed rollout; a pair with
+    both from the fallback gives 0 (there the impact time does not depend on the state)."""
+    c_in, t, guard = np.asarray(c_in, float), np.asarray(t, float), np.asarray(guard, bool)
+    n = c_in.shape[0] // 2
+    dI, dO = np.zeros((n, c_in.shape[1])), np.zeros(n)
+    for i in range(n):
+        p, m = 2 * i, 2 * i + 1
+        if guard[p] and guard[m]:
+            dI[i], dO[i] = c_in[p] - c_in[m], t[p] - t[m]
+        elif guard[p] or guard[m]:
+            k = p if guard[p] else m
+            dI[i], dO[i] = c_in[k] - c0, t[k] - t0
+        else:
+            dI[i] = c_in[p] - c_in[m]
+    return np.linalg.solve(dI[:, :n], dO)
+
+
 def timing_jacobian(J_fixed: np.ndarray, dtau: np.ndarray, z_early: np.ndarray, z_late: np.ndarray) -> np.ndarray:
     """The one-step Jacobian with the impact's timing: J_fixed (n_out, n) with the impact forced at the nominal
     control step M, dtau (n,) the gradient of the guard crossing's continuous time [control steps], z_early /
@@ -237,4 +268,4 @@ def stride_spectrum(J_left: np.ndarray, J_right: np.ndarray, k: int = 6) -> dict
             "all": lam}
 
 
-__all__ = ["Chart", "align", "perturbations", "default_eps", "jacobian", "timing_jacobian", "stride_spectrum", "N_CTRL"]
+__all__ = ["Chart", "align", "perturbations", "default_eps", "jacobian", "crossing_gradient", "timing_jacobian", "stride_spectrum", "N_CTRL"]
