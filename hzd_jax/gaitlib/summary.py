@@ -89,7 +89,8 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
                              "max_spectral_radius": float(rho[done].max()) if done.any() else None,
                              "valid": None if va is None else int((va[done] == 1).sum()),
                              "stable_valid": None if va is None else int(((rho < 1) & (va == 1))[done].sum()),
-                             "mujoco_check": (cm.get("stability") or {}).get("mujoco_check")}
+                             "mujoco_check": (cm.get("stability") or {}).get("mujoco_check"),
+                             "controller": _controller_label((cm.get("stability") or {}).get("controller"))}
     if cm.get("off_grid"):
         cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",
                                                                "worst_velocity_error")}
@@ -156,7 +157,7 @@ def format_summary(s: dict) -> str:
                      f"{c['checked']} within {c['velocity_tolerance']} m/s, survived {c['survived']}/{c['checked']}")
     if cert.get("stability"):
         c = cert["stability"]
-        lines.append(f"  stability: spectral radius < 1 for {c['stable']}/{c['checked']}, max "
+        lines.append(f"  stability ({c.get('controller')}): spectral radius < 1 for {c['stable']}/{c['checked']}, max "
                      f"{f(c.get('max_spectral_radius'), '.3f')}"
                      + ("" if c.get("valid") is None else
                         f"; linearization valid for {c['valid']}/{c['checked']} ({c['stable_valid']} of them < 1)"))
