@@ -82,7 +82,7 @@ class ProblemOptions:
     torque_margin: float = 1.0
     #: distance [rad] the plan keeps from both ends of every motor joint's range (0: the ranges):
     #: headroom for feedback. Every shipped straight-legged gait plans the knee at its straight
-    #: stop and the fast ones the hip roll within 0.05 rad of its range (measured).
+    #: stop and the fast ones the hip roll within 0.05-0.10 rad of its range (measured).
     joint_margin: float = 0.0
     clearance_min: float = 0.14
     impact_velocity: tuple = (-0.40, -0.10)
