@@ -201,8 +201,8 @@ def build_problem(wm: WalkingModel, symmetric: bool, opts: ProblemOptions, joint
     domains = ("left",) if symmetric else ("left", "right")
     V, C = VarSet(), ConSet()
     pmax = opts.pelvis_pitch_max
-    motor = np.array([j in spec.ACTUATED_JOINTS for s in spec.SIDES for j in spec.LEG_JOINTS])
-    jr = joint_range + opts.joint_margin * np.where(motor, 1.0, 0.0)[:, None] * np.array([1.0, -1.0])
+    jr = np.array(joint_range, float)  # rows: the leg joints, qpos 7..22
+    jr[np.array(spec.ACTUATED_QPOS) - spec.QPOS_LEG0["left"]] += opts.joint_margin * np.array([1.0, -1.0])
     if np.any(jr[:, 0] >= jr[:, 1]):
         raise ValueError(f"joint_margin {opts.joint_margin} leaves a motor joint no range")
     qlo = np.r_[-np.inf, -np.inf, opts.pelvis_height_min, -0.5, -pmax, -0.5, jr[:, 0]]

@@ -85,12 +85,13 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
         rho = np.asarray(arrays["cert_spectral_radius"], float)
         done = solved & np.isfinite(rho)
         va = np.asarray(arrays["cert_stability_valid"], float) if "cert_stability_valid" in arrays else None
+        sm_meta = cm.get("stability") or {}
         cert["stability"] = {"checked": int(done.sum()), "stable": int((rho[done] < 1).sum()),
                              "max_spectral_radius": float(rho[done].max()) if done.any() else None,
                              "valid": None if va is None else int((va[done] == 1).sum()),
                              "stable_valid": None if va is None else int(((rho < 1) & (va == 1))[done].sum()),
-                             "mujoco_check": (cm.get("stability") or {}).get("mujoco_check"),
-                             "controller": _controller_label((cm.get("stability") or {}).get("controller"))}
+                             "mujoco_check": sm_meta.get("mujoco_check"),
+                             "controller": _controller_label(sm_meta.get("controller"))}
     if cm.get("off_grid"):
         cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",
                                                                "worst_velocity_error")}

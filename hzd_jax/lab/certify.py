@@ -405,7 +405,6 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
         c_out = np.array([a for a, _, _ in outs])
         tau = np.asarray(ex["cap_tau"][sl, 0], float)
         c_in = np.array([ch.coords(*p)[0] for p in pts[1:]])
-        c_in0 = ch.coords(*pts[0])[0]
         ref, _ = nxt.coords(z_next["q"], z_next["qd"], z_next["c"])
         P = slice(2, 1 + len(pts))  # the perturbed rollouts, impact forced at M
         F = 1 + len(pts)  # the two with the impact forced at M -/+ 1, then the plain closed loop's
@@ -417,7 +416,7 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
             # the guard crossing's continuous time [control steps] where the perturbed closed loop really
             # crosses (interpolated between the two control steps around its own impact)
             t_cross = (ex["cap_k"][U, 0] - SECTION_STEPS + tau[U]).astype(float)
-            dtau = crossing_gradient(c_in, t_cross, ex["cap_event"][U, 0], c_in0, M + z_next["tau"])
+            dtau = crossing_gradient(c_in, t_cross, ex["cap_event"][U, 0], ch.coords(*pts[0])[0], M + z_next["tau"])
             J = timing_jacobian(J_fixed, dtau, c_out[F], c_out[F + 1])
             d.update(J_plain=jacobian(c_in, c_out[U]), dtau_forced=jacobian(c_in, tau[P, None])[0],
                      timing_events=float(np.mean(ex["cap_event"][U, 0])),

@@ -66,8 +66,12 @@ class LabEvaluator:
         pf = start_file(tune_cfg, where)
         preset = pf.preset_of if pf is not None else tune_cfg.start
         start = {**preset_overrides(preset, f"{where}: key 'start'"), **(pf.params if pf is not None else {})}
-        perturbed = {k for section in ("fixed", "grid", "factors") for k in (base.get(section) or {})}
-        perturbed |= set(((base.get("random") or {}).get("axes") or {}))
+        perturbed = {}  # name -> the perturbations' section that sets or draws it (the first one)
+        for section in ("fixed", "grid", "factors"):
+            for k in base.get(section) or {}:
+                perturbed.setdefault(k, section)
+        for k in (base.get("random") or {}).get("axes") or {}:
+            perturbed.setdefault(k, "random")
         self.start_fixed = {k: v for k, v in start.items() if k not in self.names and k not in perturbed}
         self.base = base
         for name in self.names:
@@ -79,13 +83,13 @@ class LabEvaluator:
                                   "controller.<field>_scale") from None
             except ValueError as e:
                 raise ConfigError(f"{where}: key 'params.{name}': {e}") from None
-            for section in ("fixed", "grid", "factors"):
-                if name in (base.get(section) or {}):
-                    raise ConfigError(f"{where}: key 'params.{name}': also set by the perturbations' "
-                                      f"'{section}'; a tuned parameter cannot be perturbed too")
-            if name in ((base.get("random") or {}).get("axes") or {}):
+            section = perturbed.get(name)
+            if section == "random":
                 raise ConfigError(f"{where}: key 'params.{name}': also drawn by the perturbations' 'random'; "
                                   "a tuned parameter cannot be perturbed too")
+            if section is not None:
+                raise ConfigError(f"{where}: key 'params.{name}': also set by the perturbations' "
+                                  f"'{section}'; a tuned parameter cannot be perturbed too")
         self.commands = tune_cfg.perturbations.commands
         self._local = lab_sweep.EvalWorker(controller) if self.pool is None else None
         self.compile_seconds = 0.0
