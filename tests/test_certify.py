@@ -280,6 +280,39 @@ def test_certificates_are_stored_kept_and_shown(tmp_path):
     assert load_library_arrays(out)[0]["cert_spectral_radius"][0, 0] == 0.4
 
 
+def _fake_rollouts(monkeypatch, C, falls=(), calls=None):
+    """Replace certify's Runner, closed loop and stability stage by fakes (storage tests): every gait survives
+    (but the commands in `falls`) with velocity error 0.3, every orbit gets radius 0.7; `calls` collects the
+    commands each stage was given."""
+    calls = {} if calls is None else calls
+
+    class FakeRunner:
+        def __init__(self, *a, **k):
+            self.controller = {"preset": k.get("preset"), "params_file": None}
+            self.m = type("M", (), {"nq": 23})()
+            self.timing = {"compile_seconds": 0.0, "run_seconds": 0.0}
+
+    def fake_closed_loop(runner, cells, commands, starts, seconds):
+        n = len(cells)
+        calls.setdefault("closed_loop", []).append([tuple(c) for c in np.asarray(commands).tolist()])
+        survived = np.array([tuple(c) not in falls for c in np.asarray(commands).tolist()])
+        return {"cells": list(cells), "survived": survived, "velocity_error": np.full(n, 0.3),
+                "walks": np.zeros(n, bool), "out_rmse": np.zeros(n), "tau_peak": np.zeros(n),
+                "cap_x": np.zeros((n, 3, 45)), "cap_c": np.zeros((n, 3, 6)), "cap_event": np.ones((n, 3), bool),
+                "cap_tau": np.zeros((n, 3)), "cap_k": np.full((n, 3), 500)}
+
+    def fake_stability(runner, orbits, eps, dims, width=None):
+        calls.setdefault("stability", []).append([tuple(np.asarray(c).tolist()) for _, c in orbits])
+        return [{"spectral_radius": 0.7, "valid": True, "leak": 0.1, "restart_residual": 0.001,
+                 "fixed_point_residual": 0.01, "spectral_radius_fixed_timing": 0.6, "dim": 36, "rollouts": 10,
+                 "eigenvalues": [[0.7, 0.0]], "guard_events": 1.0, "forced_restart_residual": 0.001} for _ in orbits]
+
+    monkeypatch.setattr(C, "Runner", FakeRunner)
+    monkeypatch.setattr(C, "closed_loop", fake_closed_loop)
+    monkeypatch.setattr(C, "stability", fake_stability)
+    return calls
+
+
 def test_stability_alone_keeps_the_files_closed_loop_certificate(tmp_path, monkeypatch):
     """certify --only stability runs a closed loop for the orbits but leaves the file's closed-loop certificate
     (perhaps another controller's) as it was; the stability arrays are written (rollouts faked here: storage only)."""
@@ -295,26 +328,7 @@ def test_stability_alone_keeps_the_files_closed_loop_certificate(tmp_path, monke
     meta["certificates"] = {"closed_loop": {"controller": {"preset": "robust_push", "params_file": None}, "walked": 2}}
     atomic_savez(p, {**arrays, "meta": np.array(json.dumps(meta))})
 
-    class FakeRunner:
-        def __init__(self, *a, **k):
-            self.controller = {"preset": k.get("preset"), "params_file": None}
-            self.m = type("M", (), {"nq": 23})()
-
-    def fake_closed_loop(runner, cells, commands, starts, seconds):
-        n = len(cells)
-        return {"cells": list(cells), "survived": np.ones(n, bool), "velocity_error": np.full(n, 0.3),
-                "walks": np.zeros(n, bool), "out_rmse": np.zeros(n), "tau_peak": np.zeros(n),
-                "cap_x": np.zeros((n, 3, 45)), "cap_c": np.zeros((n, 3, 6)), "cap_event": np.ones((n, 3), bool),
-                "cap_tau": np.zeros((n, 3)), "cap_k": np.full((n, 3), 500)}
-
-    def fake_stability(runner, orbits, eps, dims):
-        return [{"spectral_radius": 0.7, "valid": True, "leak": 0.1, "restart_residual": 0.001,
-                 "fixed_point_residual": 0.01, "spectral_radius_fixed_timing": 0.6, "dim": 36, "rollouts": 10,
-                 "eigenvalues": [[0.7, 0.0]], "guard_events": 1.0, "forced_restart_residual": 0.001} for _ in orbits]
-
-    monkeypatch.setattr(C, "Runner", FakeRunner)
-    monkeypatch.setattr(C, "closed_loop", fake_closed_loop)
-    monkeypatch.setattr(C, "stability", fake_stability)
+    _fake_rollouts(monkeypatch, C)
     r = C.certify(p, only=("stability",), seconds=2.0)
     assert r["stages"] == ["stability"] and r["orbit_run"]["controller"]["preset"] == "paper"
     arrays, meta = load_library_arrays(p)
@@ -327,6 +341,37 @@ def test_stability_alone_keeps_the_files_closed_loop_certificate(tmp_path, monke
     arrays, meta = load_library_arrays(p)
     np.testing.assert_array_equal(arrays["cert_velocity_error"], [[0.3], [0.3]])
     assert meta["certificates"]["closed_loop"]["controller"]["preset"] == "paper"
+
+
+def test_missing_certifies_the_rest_and_merges_the_record(tmp_path, monkeypatch):
+    """--missing picks only the gaits without the stage's certificate (a fallen gait counts as certified: not
+    trusted), merges the run into the file's record (eigenvalues, counts over the file, run list), refuses a run
+    with other settings; without --missing other settings clear the other gaits' certificates."""
+    from hzd_jax.gaitlib.record import load_library_arrays
+    from hzd_jax.lab import certify as C
+
+    p = _library(tmp_path)
+    calls = _fake_rollouts(monkeypatch, C, falls={(0.5, 0.0)})
+    C.certify(p, only=("stability",), seconds=2.0, gaits=1)
+    arrays, meta = load_library_arrays(p)
+    np.testing.assert_array_equal(arrays["cert_stability_valid"], [[1.0], [np.nan]])
+    r = C.certify(p, only=("stability",), seconds=2.0, missing=True)
+    assert r["gaits"] == 1 and calls["closed_loop"] == [[(0.0, 0.0)], [(0.5, 0.0)]]
+    assert calls["stability"] == [[(0.0, 0.0)]]  # the second gait fell: no orbit
+    arrays, meta = load_library_arrays(p)
+    np.testing.assert_array_equal(arrays["cert_stability_valid"], [[1.0], [0.0]])
+    np.testing.assert_array_equal(arrays["cert_spectral_radius"], [[0.7], [np.nan]])
+    st = meta["certificates"]["stability"]
+    assert st["count"] == 2 and st["stable"] == 1 and st["valid"] == 1 and len(st["runs"]) == 2
+    assert list(st["eigenvalues"]) == ["+0.00,+0.00"]
+    assert C.certify(p, only=("stability",), seconds=2.0, missing=True)["gaits"] == 0  # nothing left
+    assert len(calls["closed_loop"]) == 2
+    C.certify(p, only=("stability",), seconds=3.0, gaits=1)  # other settings: the other gait's are cleared
+    arrays, meta = load_library_arrays(p)
+    np.testing.assert_array_equal(arrays["cert_stability_valid"], [[1.0], [np.nan]])
+    assert meta["certificates"]["stability"]["count"] == 1 and len(meta["certificates"]["stability"]["runs"]) == 1
+    with pytest.raises(C.CertifyError, match="other settings.*orbit_seconds"):
+        C.certify(p, only=("stability",), seconds=2.0, missing=True)
 
 
 def test_certify_rejects_bad_options(tmp_path):

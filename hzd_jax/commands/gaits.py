@@ -7,7 +7,7 @@
                                               (the polish stage alone: re-solve gaits continuation
                                               left on a worse optimum)
     hzd gaits info LIBRARY [--json]           (solver statistics, smoothness, certificates)
-    hzd gaits certify LIBRARY [--out LIBRARY2] [--only nlp,closed_loop,stability] [--gaits N]
+    hzd gaits certify LIBRARY [--out LIBRARY2] [--only nlp,closed_loop,stability] [--gaits N] [--missing]
                               [--seconds 20] [--off-grid N] [--check-mujoco K] [--json]
     hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
 
@@ -114,10 +114,10 @@ def _cmd_certify(args) -> int:
         ("--out", args.out), ("--only", args.only), ("--gaits", args.gaits), ("--seconds", args.seconds),
         ("--off-grid", args.off_grid or None), ("--check-mujoco", args.check_mujoco or None), ("--engine", args.engine),
         ("--preset", None if args.preset == "paper" else args.preset), ("--params", args.params))
-        if v is not None for x in (k, str(v))]
+        if v is not None for x in (k, str(v))] + (["--missing"] if args.missing else [])
     r = certify(args.library, out=args.out, only=only, gaits=args.gaits, seconds=args.seconds, off_grid=args.off_grid,
                 engine=args.engine, chunk=args.chunk, check_mujoco=args.check_mujoco, eps=args.eps,
-                progress=lambda m: print(m, file=sys.stderr, flush=True), command=shlex.join(argv),
+                missing=args.missing, progress=lambda m: print(m, file=sys.stderr, flush=True), command=shlex.join(argv),
                 preset=args.preset, params_file=args.params)
     s = library_file_summary(r["out"])
     r["summary"] = {k: s[k] for k in ("smoothness", "certificates")}
@@ -187,6 +187,8 @@ def register(subparsers) -> None:
     a.add_argument("--only", default=None, help="comma-separated stages among nlp,closed_loop,stability (default all; "
                    "stability runs closed_loop too: its orbit comes from that run)")
     a.add_argument("--gaits", type=int, default=None, help="certify N gaits spread over the grid (default: every solved gait)")
+    a.add_argument("--missing", action="store_true", help="only the gaits without the stages' certificates "
+                   "(resumes a killed run; the file's settings must match this run's)")
     a.add_argument("--seconds", type=float, default=20.0, help="closed-loop (and off-grid) run length [s]")
     a.add_argument("--off-grid", type=int, default=0, help="also walk N random commands inside the grid's box")
     a.add_argument("--check-mujoco", type=int, default=0,

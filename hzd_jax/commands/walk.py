@@ -195,7 +195,7 @@ def walk_many(schedules, seconds: float, robots: int = 1, library: str | None = 
         dt = dx.qpos.dtype
         dxb = jax.vmap(lambda q, v: dx.replace(qpos=q, qvel=v))(jnp.asarray(np.stack([q for q, _ in starts]), dt),
                                                                jnp.asarray(np.stack([v for _, v in starts]), dt))
-        rb = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *robots_in)
+        rb = eng.stack_inputs(robots_in)
         run = jax.jit(jax.vmap(eng.make_rollout(m, setup, ctl), in_axes=(None, 0, 0))).lower(mx, dxb, rb).compile()
         t1 = time.perf_counter()
         met, traj = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(run(mx, dxb, rb)))

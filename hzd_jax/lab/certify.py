@@ -21,8 +21,9 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     an impact, near its end, recorded on the control grid with the controller's memory (a restart
     from one reproduces the run: cert_restart_residual). Per step: an unforced restart, the nominal
     and 2 x 36 central-difference rollouts with the impact forced at the nominal control step, two
-    with it one step earlier / later and the 2 x 36 unforced (the timing term); all of all gaits in one
-    batched call (chunked). cert_stability_valid flags a linearization that is not trusted (`trusted`).
+    with it one step earlier / later and the 2 x 36 unforced (the timing term); batched over as many gaits
+    as fill a chunk, the file written after each batch (`missing=True` resumes a killed run).
+    cert_stability_valid flags a linearization that is not trusted (`trusted`; 0 for a gait that fell).
   - off_grid (`off_grid=N`): N random commands uniform in the grid's box, each walked for `seconds`
     from the nearest gait's initial state in one batched run: survived and velocity error.
 With engine="mujoco" the same rollouts run one by one in MuJoCo C (the independent oracle; used by
@@ -242,7 +243,9 @@ class Runner:
         self.ctl = SectionController(self.spec.controller, self.n_caps)
         self.ids = eng.scene_ids(self.m)
         self.mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
-        self._compiled, self._setups = {}, {}
+        self._compiled, self._setups, self._clipped = {}, {}, {}
+        self._inner = jax.tree_util.tree_map(np.asarray, self.spec.params)  # host leaves: `params` builds thousands
+        self.timing = {"compile_seconds": 0.0, "run_seconds": 0.0}
 
     @property
     def controller(self) -> dict:
@@ -255,20 +258,27 @@ class Runner:
         the start (the time fallback tau_max set to it, the foot-height guard off: impact_tau_min out of reach)."""
         from ..control.gaits import clip_to_grid
 
-        dt = self.spec.params.kp.dtype
-        vl = clip_to_grid(self.ctl.lab.library, jnp.asarray(command, dt)) if v_last is None else jnp.asarray(v_last, dt)
-        inner = self.spec.params
+        dt = self._inner.kp.dtype
+        if v_last is None:
+            key = tuple(float(c) for c in command)
+            if key not in self._clipped:
+                self._clipped[key] = np.asarray(clip_to_grid(self.ctl.lab.library, jnp.asarray(command, dt)))
+            vl = self._clipped[key]
+        else:
+            vl = np.asarray(v_last, dt)
+        inner = self._inner
         if impact_after is not None:
             T = self.ctl.lab.walking.step_time
-            inner = inner.replace(tau_max=jnp.asarray((int(n_start) + int(impact_after)) * CONTROL_DT / T, dt),
-                                  impact_tau_min=jnp.asarray(1e3, dt))
-        return SectionParams(inner=inner, stance_right=jnp.asarray(bool(stance_right)), v_last=vl,
-                             v_mean=jnp.asarray(v_mean, dt), v_int=jnp.asarray(v_int, dt),
-                             n_start=jnp.asarray(int(n_start), jnp.int32), n_cap=jnp.asarray(int(n_cap), jnp.int32))
+            inner = inner.replace(tau_max=np.asarray((int(n_start) + int(impact_after)) * CONTROL_DT / T, dt),
+                                  impact_tau_min=np.asarray(1e3, dt))
+        return SectionParams(inner=inner, stance_right=np.asarray(bool(stance_right)), v_last=vl,
+                             v_mean=np.asarray(v_mean, dt), v_int=np.asarray(v_int, dt),
+                             n_start=np.asarray(int(n_start), np.int32), n_cap=np.asarray(int(n_cap), np.int32))
 
-    def run(self, seconds: float, starts, params, commands) -> tuple[dict, dict]:
+    def run(self, seconds: float, starts, params, commands, width: int | None = None) -> tuple[dict, dict]:
         """(finalized engine metrics {column: (n,)}, section data {key: (n, ...)}) of n robots: starts
-        [(qpos, qvel)], params [SectionParams], commands (n, 2) [m/s]."""
+        [(qpos, qvel)], params [SectionParams], commands (n, 2) [m/s]. MJX runs them in calls of
+        width robots (default min(chunk, n)), the last one padded: one compiled shape per width."""
         from ..sim import engine as eng
         from ..sim.metrics import finalize
 
@@ -288,17 +298,17 @@ class Runner:
             met = {k: np.stack([x[k] for x in mets]) for k in mets[0]}
             ex = {k: np.stack([x[k] for x in exs]) for k in exs[0]}
         else:
-            met, ex = self._run_mjx(setup, seconds, starts, robots)
+            met, ex = self._run_mjx(setup, seconds, starts, robots, width)
         return finalize(met, seconds, np.full(n, self.mass)), ex
 
-    def _run_mjx(self, setup, seconds, starts, robots):
+    def _run_mjx(self, setup, seconds, starts, robots, width=None):
         import mujoco
         from mujoco import mjx
 
         from ..sim import engine as eng
 
         n = len(robots)
-        size = min(self.chunk, n)
+        size = min(self.chunk, n) if width is None else int(width)
         key = (round(seconds / CONTROL_DT), size)
         d = mujoco.MjData(self.m)
         mujoco.mj_forward(self.m, d)
@@ -310,11 +320,15 @@ class Runner:
             idx += [idx[-1]] * (size - len(idx))  # pad the last chunk: one compiled shape
             dxb = jax.vmap(lambda q, v: dx.replace(qpos=q, qvel=v))(
                 jnp.asarray(np.stack([starts[i][0] for i in idx]), fdt), jnp.asarray(np.stack([starts[i][1] for i in idx]), fdt))
-            rb = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[robots[i] for i in idx])
+            rb = eng.stack_inputs([robots[i] for i in idx])
+            t0 = time.perf_counter()
             if key not in self._compiled:
                 self._compiled[key] = jax.jit(jax.vmap(eng.make_rollout(self.m, setup, self.ctl),
                                                        in_axes=(None, 0, 0))).lower(mx, dxb, rb).compile()
+            t1 = time.perf_counter()
             met, traj = jax.tree_util.tree_map(np.asarray, jax.block_until_ready(self._compiled[key](mx, dxb, rb)))
+            self.timing["compile_seconds"] += t1 - t0
+            self.timing["run_seconds"] += time.perf_counter() - t1
             k = min(a + size, n) - a
             mets.append({f: np.asarray(v)[:k] for f, v in dataclasses.asdict(met).items()})
             exs.append({f: np.asarray(v)[:k, -1] for f, v in traj.extra.items()})
@@ -349,7 +363,8 @@ def closed_loop(runner: Runner, cells, commands, starts, seconds: float) -> dict
             "columns": cols, "n_cap": n_cap, **ex}
 
 
-def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int | None = None) -> list[dict]:
+def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int | None = None,
+              width: int | None = None) -> list[dict]:
     """The stride map's spectrum at each orbit of `orbits`: a list of (sections, command), sections the
     closed loop's section states of one gait (`sections_of`: a left-stance one, the next right-stance one,
     the next left-stance one). Per step (left, right): an unforced restart (the restart residual), the
@@ -390,7 +405,7 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
     count = {}
     for g, _, _, pts, _, timed in jobs:
         count[g] = count.get(g, 0) + _rows(len(pts), timed)
-    cols, ex = runner.run(ONE_STEP_SECONDS, starts, params, cmds)
+    cols, ex = runner.run(ONE_STEP_SECONDS, starts, params, cmds, width)
     charts = {(g, side): ch for g, side, ch, _, _, _ in jobs}
     per, row = {}, 0
     for g, side, ch, pts, z_next, timed in jobs:
@@ -566,16 +581,34 @@ def _select(solved: np.ndarray, n: int | None) -> list[tuple[int, int]]:
     return [cells[k] for k in pick]
 
 
+#: The array whose entry says a gait's stage was certified (`missing`: the gaits without it).
+DONE_ARRAY = {"nlp": "cert_id_residual_coef", "closed_loop": "cert_survived", "stability": "cert_stability_valid"}
+#: A stage's arrays and the settings its record must share with the file's to be merged into it.
+STAGE_ARRAYS = {"closed_loop": ("cert_survived", "cert_velocity_error", "cert_output_rms", "cert_tau_peak"),
+                "stability": ("cert_spectral_radius", "cert_stability_valid", "cert_fixed_point_residual",
+                              "cert_poincare_leak", "cert_restart_residual", "cert_spectral_radius_fixed_timing")}
+STAGE_SETTINGS = {"closed_loop": ("controller", "seconds", "velocity_tolerance"),
+                  "stability": ("controller", "orbit_seconds", "section", "coordinates", "eps")}
+
+
+def _device() -> str:
+    """'<device kind> x<count>' of the default backend, e.g. 'NVIDIA H100 80GB HBM3 x1', 'cpu x1'."""
+    d = jax.devices()[0]
+    return f"{getattr(d, 'device_kind', '') or d.platform} x{jax.device_count()}"
+
+
 def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: float = 20.0,
             off_grid: int = 0, off_grid_seed: int = 0, eps: float = EPS, dims: int | None = None,
-            engine: str = "mjx", chunk: int = 4096, check_mujoco: int = 0,
+            engine: str = "mjx", chunk: int = 4096, check_mujoco: int = 0, missing: bool = False,
             progress=None, command: str | None = None, preset: str = "paper", params_file: str | None = None) -> dict:
     """(Re)compute the certificates `only` (a subset of STAGES) of the gaits of library (all solved, or
-    `gaits` of them spread over the grid) and write the library with them to `out` (default: in place),
-    atomically; certificates not recomputed are kept. off_grid > 0 adds the off-grid check; check_mujoco
-    = K recomputes the spectral radius of K of the gaits with MuJoCo C. The controller is the walking controller
-    with the preset `preset` and the parameter file `params_file` (recorded in the file's certificates meta).
-    Returns the summary dict."""
+    `gaits` of them spread over the grid; missing: only among those without one of the stages' certificates)
+    and write the library with them to `out` (default: in place), atomically, after the closed loop and after
+    each batch of the stability stage (a killed run keeps what it finished; `missing` resumes it). Certificates
+    not recomputed are kept when their settings (STAGE_SETTINGS: controller, durations, eps) match this run's,
+    and cleared otherwise: a stage's record in meta describes all of its arrays. off_grid > 0 adds the off-grid
+    check; check_mujoco = K recomputes the spectral radius of K of the gaits with MuJoCo C. The controller is
+    the walking controller with the preset `preset` and the parameter file `params_file`. Returns the summary."""
     from ..gaitlib.record import CERT_ARRAYS, atomic_savez, load_library_arrays
     from ..gaitlib.smoothness import smoothness
     from ..gaitbuild.build import code_version
@@ -586,6 +619,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     bad = [s for s in only if s not in STAGES]
     if bad:
         raise CertifyError(f"--only: unknown stage(s) {bad}; expected a subset of {list(STAGES)}")
+    asked = only
     # the orbit's section states come from a closed-loop run; its certificate is stored only when asked for (the
     # file's may be another controller's)
     keep_closed_loop = "closed_loop" in only
@@ -599,22 +633,66 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     solved = np.asarray(arrays["solved"], bool)
     if not solved.any():
         raise CertifyError(f"{library}: no solved gait to certify")
-    cells = _select(solved, gaits)
     shape = solved.shape
     cert = {k: np.asarray(arrays[k]) for k in CERT_ARRAYS if k in arrays}
+    cmeta = dict((meta.get("certificates") or {}))
+    todo = solved.copy()
+    if missing:
+        todo &= ~np.logical_and.reduce([_done(cert, st, shape) for st in asked])
+    cells = _select(todo, gaits) if todo.any() else []
+    dest = Path(out) if out else library
+    summary = {"library": str(library), "gaits": len(cells), "seconds": seconds,
+               "stages": [s for s in only if s != "closed_loop" or keep_closed_loop]}
+    run_rec = {"date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "command": command, "gaits": len(cells),
+               "device": _device()}
 
-    def put(name, values, dtype=float):
+    def put(name, values, at=None, dtype=float):
         a = cert.get(name)
         if a is None or a.shape != shape:
             a = np.full(shape, np.nan) if dtype is float else np.full(shape, "", dtype=object)
         a = np.array(a, dtype=float if dtype is float else object)
-        for (i, j), v in zip(cells, values):
+        for (i, j), v in zip(cells if at is None else at, values):
             a[i, j] = v
         cert[name] = a if dtype is float else a.astype(str)
 
-    cmeta = dict((meta.get("certificates") or {}))
-    summary = {"library": str(library), "gaits": len(cells), "seconds": seconds,
-               "stages": [s for s in only if s != "closed_loop" or keep_closed_loop]}
+    def adopt(stage, rec):
+        """Merge this run's record of `stage` into the file's: the same settings keep the other gaits'
+        certificates (and the run list), other settings clear them (--missing: an error)."""
+        old = cmeta.get(stage)
+        same = old is not None and all(old.get(k) == rec.get(k) for k in STAGE_SETTINGS[stage])
+        if old is not None and not same:
+            if missing:
+                diff = {k: (old.get(k), rec.get(k)) for k in STAGE_SETTINGS[stage] if old.get(k) != rec.get(k)}
+                raise CertifyError(f"--missing: the file's {stage} certificates were computed with other settings "
+                                   f"(file, this run: {diff}); certify them all again without --missing")
+            mine = np.zeros(shape, bool)
+            for i, j in cells:
+                mine[i, j] = True
+            for name in STAGE_ARRAYS[stage]:
+                if name in cert and cert[name].shape == shape:
+                    cert[name] = np.where(mine, np.asarray(cert[name], float), np.nan)
+            say(f"{stage}: the file's other certificates had other settings: cleared")
+        rec["runs"] = ((old.get("runs") or []) if same else []) + [run_rec]
+        if same and "eigenvalues" in rec:
+            rec["eigenvalues"] = {**(old.get("eigenvalues") or {}), **rec["eigenvalues"]}
+        if same and old.get("mujoco_check"):
+            rec["mujoco_check"] = old["mujoco_check"]  # until this run computes its own
+        cmeta[stage] = rec
+
+    def save():
+        cmeta.update(date=time.strftime("%Y-%m-%dT%H:%M:%S%z"), code_version=code_version(), command=command,
+                     wall_seconds=time.perf_counter() - t0)
+        meta["certificates"] = cmeta
+        new = {k: v for k, v in arrays.items()}
+        new.update(cert)
+        new["meta"] = np.array(json.dumps(meta, default=float))
+        atomic_savez(dest, new)
+
+    if not cells:
+        say(f"nothing to certify: every solved gait has the {', '.join(asked)} certificates")
+        summary.update(out=str(library), certificates={k: v for k, v in cmeta.items() if k != "code_version"},
+                       wall_seconds=time.perf_counter() - t0)
+        return summary
     runner = None
     if "nlp" in only:
         from ..model import assets
@@ -639,85 +717,108 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
         cl = closed_loop(runner, cells, commands, starts, seconds)
         rec = {"seconds": seconds, "engine": engine, "rollouts": len(cells), "controller": runner.controller,
                "velocity_tolerance": VELOCITY_TOLERANCE, "wall_seconds": time.perf_counter() - t1,
-               "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
+               **dict(runner.timing), "walked": int(cl["walks"].sum()), "survived": int(cl["survived"].sum()),
                "count": len(cells), "worst_velocity_error": _nanmax(cl["velocity_error"])}
+        summary["orbit_run"] = dict(rec)
         if keep_closed_loop:
+            adopt("closed_loop", rec)
             put("cert_survived", cl["survived"].astype(float))
             put("cert_velocity_error", cl["velocity_error"])
             put("cert_output_rms", cl["out_rmse"])
             put("cert_tau_peak", cl["tau_peak"])
-            cmeta["closed_loop"] = rec
-        summary["orbit_run"] = rec
-        say(f"closed loop: {rec['walked']}/{len(cells)} walk {seconds:g} s within "
-            f"{VELOCITY_TOLERANCE} m/s (worst {rec['worst_velocity_error']})")
+            rec.update(_closed_loop_counts(cert))
+        say(f"closed loop: {int(cl['walks'].sum())}/{len(cells)} walk {seconds:g} s within "
+            f"{VELOCITY_TOLERANCE} m/s (worst {_nanmax(cl['velocity_error'])}, {rec['wall_seconds']:.0f} s, "
+            f"compile {runner.timing['compile_seconds']:.0f} s)")
+        save()
     if "stability" in only:
         ok = [k for k in range(len(cells)) if cl["survived"][k] and (cl["cap_k"][k] >= 0).all()]
-        secs = [(sections_of(cl)[k], commands[k]) for k in ok]
-        t1 = time.perf_counter()
-        st = stability(runner, secs, eps, dims)
-        rho = np.full(len(cells), np.nan)
-        for k, s in zip(ok, st):
-            rho[k] = s["spectral_radius"] if s["valid"] else np.nan
-        put("cert_spectral_radius", rho)
-        valid = np.full(len(cells), np.nan)
-        for k, s in zip(ok, st):
-            valid[k] = float(trusted(s))
-        put("cert_stability_valid", valid)
-        for name, key in (("cert_fixed_point_residual", "fixed_point_residual"), ("cert_poincare_leak", "leak"),
-                          ("cert_restart_residual", "restart_residual"),
-                          ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing")):
-            v = np.full(len(cells), np.nan)
-            for k, s in zip(ok, st):
-                v[k] = s[key]
-            put(name, v)
-        n_dir = st[0]["dim"] if st else 0
-        cmeta["stability"] = {"controller": runner.controller, "orbit_seconds": seconds,
-            "map": "stride (left step then right step), each step's Jacobian by central differences",
-            "section": f"{SECTION_STEPS} control steps after the controller's impact",
-            "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
-            "eps": eps, "rollouts": int(sum(s["rollouts"] for s in st)), "wall_seconds": time.perf_counter() - t1,
-            "stable": int(np.sum(rho < 1)), "count": len(cells), "max_spectral_radius": _nanmax(rho),
-            "valid": int(np.nansum(valid)), "stable_valid": int(np.sum((rho < 1) & (valid == 1))),
-            "validity": {"leak_max": LEAK_MAX, "restart_max": RESTART_MAX, "fixed_point_max": FIXED_POINT_MAX},
-            "worst": _cell_speed(cells, rho, vx, vy),
-            "eigenvalues": {f"{vx[cells[k][0]]:+.2f},{vy[cells[k][1]]:+.2f}": s["eigenvalues"] for k, s in zip(ok, st)},
-            "guard_events": float(np.mean([s["guard_events"] for s in st])) if st else None,
-            "max_aligned_restart_residual": _nanmax([s["forced_restart_residual"] for s in st]) if st else None}
-        say(f"stability: {cmeta['stability']['stable']}/{len(cells)} with spectral radius < 1, "
-            f"max {cmeta['stability']['max_spectral_radius']}")
+        fell = [cells[k] for k in range(len(cells)) if k not in ok]
+        rec = {"controller": runner.controller, "orbit_seconds": seconds,
+               "map": "stride (left step then right step), each step's Jacobian by central differences",
+               "section": f"{SECTION_STEPS} control steps after the controller's impact",
+               "coordinates": "36 reduced (hzd_jax.lab.poincare)" if dims is None else f"first {dims} of 36 (sub-block)",
+               "eps": eps, "validity": {"leak_max": LEAK_MAX, "restart_max": RESTART_MAX,
+                                        "fixed_point_max": FIXED_POINT_MAX},
+               "eigenvalues": {}}
+        adopt("stability", rec)
+        put("cert_stability_valid", [0.0] * len(fell), at=fell)  # no orbit: not trusted
+        for name in ("cert_spectral_radius", "cert_spectral_radius_fixed_timing", "cert_fixed_point_residual",
+                     "cert_poincare_leak", "cert_restart_residual"):
+            put(name, [np.nan] * len(fell), at=fell)
+        rec.update(_stability_counts(cert, shape, vx, vy))
+        per_batch = max(1, chunk // (2 * _rows(1 + 2 * 36, True)))  # gaits whose one-step rollouts fill a chunk
+        width = min(chunk, 2 * _rows(1 + 2 * 36, True) * per_batch) if len(ok) > per_batch else None
+        t1, c0, st_all = time.perf_counter(), runner.timing["compile_seconds"], []
+        for b in range(0, len(ok), per_batch):
+            ks = ok[b:b + per_batch]
+            at = [cells[k] for k in ks]
+            st = stability(runner, [(sections_of(cl)[k], commands[k]) for k in ks], eps, dims, width)
+            st_all += st
+            put("cert_spectral_radius", [s["spectral_radius"] if s["valid"] else np.nan for s in st], at=at)
+            put("cert_stability_valid", [float(trusted(s)) for s in st], at=at)
+            for name, key in (("cert_fixed_point_residual", "fixed_point_residual"), ("cert_poincare_leak", "leak"),
+                              ("cert_restart_residual", "restart_residual"),
+                              ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing")):
+                put(name, [s[key] for s in st], at=at)
+            rec["eigenvalues"].update({f"{vx[i]:+.2f},{vy[j]:+.2f}": s["eigenvalues"] for (i, j), s in zip(at, st)})
+            run_rec.update(stability_rollouts=int(sum(s["rollouts"] for s in st_all)),
+                           stability_seconds=time.perf_counter() - t1,
+                           stability_compile_seconds=runner.timing["compile_seconds"] - c0)
+            rec.update(_stability_counts(cert, shape, vx, vy))
+            save()
+            say(f"stability: {b + len(ks)}/{len(ok)} orbits, {rec['stable']}/{rec['count']} of the file's with "
+                f"spectral radius < 1 (max {rec['max_spectral_radius']}), {time.perf_counter() - t1:.0f} s")
+        if st_all:
+            rec["guard_events"] = float(np.mean([s["guard_events"] for s in st_all]))
+            rec["max_aligned_restart_residual"] = _nanmax([s["forced_restart_residual"] for s in st_all])
         if check_mujoco:
-            cmeta["stability"]["mujoco_check"] = mujoco_check(runner, cells, commands, starts, seconds, ok, st,
-                                                              check_mujoco, eps, dims, vx, vy)
-            say(f"MuJoCo C check: {cmeta['stability']['mujoco_check']}")
+            rec["mujoco_check"] = mujoco_check(runner, cells, commands, starts, seconds, ok, st_all,
+                                               check_mujoco, eps, dims, vx, vy)
+            say(f"MuJoCo C check: {rec['mujoco_check']}")
     if off_grid:
         runner = runner or Runner(str(library), engine, chunk, preset=preset, params_file=params_file)
         cmeta["off_grid"] = {**off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed),
                              "controller": runner.controller}
         say(f"off grid: {cmeta['off_grid']['walked']}/{off_grid} walk within {VELOCITY_TOLERANCE} m/s")
-    cmeta.update(date=time.strftime("%Y-%m-%dT%H:%M:%S%z"), code_version=code_version(), command=command,
-                 wall_seconds=time.perf_counter() - t0)
-    meta["certificates"] = cmeta
-    new = {k: v for k, v in arrays.items()}
-    new.update(cert)
-    new["meta"] = np.array(json.dumps(meta, default=float))
-    dest = Path(out) if out else library
-    atomic_savez(dest, new)
+    save()
     summary.update(out=str(dest), certificates={k: v for k, v in cmeta.items() if k != "code_version"},
                    wall_seconds=time.perf_counter() - t0)
     return summary
 
 
+def _done(cert: dict, stage: str, shape) -> np.ndarray:
+    """(n_vx, n_vy) bool: the gaits whose `stage` certificate the file holds (DONE_ARRAY finite)."""
+    a = cert.get(DONE_ARRAY[stage])
+    return np.zeros(shape, bool) if a is None or a.shape != shape else np.isfinite(np.asarray(a, float))
+
+
+def _closed_loop_counts(cert: dict) -> dict:
+    """The closed-loop record's counts over every gait of the file that has the certificate."""
+    sv, ve = np.asarray(cert["cert_survived"], float), np.asarray(cert["cert_velocity_error"], float)
+    done = np.isfinite(sv)
+    walks = (sv > 0) & (np.nan_to_num(ve, nan=np.inf) <= VELOCITY_TOLERANCE)
+    return {"count": int(done.sum()), "survived": int((sv[done] > 0).sum()), "walked": int(walks[done].sum()),
+            "worst_velocity_error": _nanmax(np.where(done, ve, np.nan))}
+
+
+def _stability_counts(cert: dict, shape, vx, vy) -> dict:
+    """The stability record's counts over every gait of the file that has the certificate."""
+    rho = np.asarray(cert["cert_spectral_radius"], float)
+    valid = np.asarray(cert["cert_stability_valid"], float)
+    done = np.isfinite(valid)
+    r = np.where(done, rho, np.nan)
+    worst = None
+    if np.isfinite(r).any():
+        i, j = np.unravel_index(int(np.nanargmax(r)), shape)
+        worst = [float(vx[i]), float(vy[j])]
+    return {"count": int(done.sum()), "stable": int(np.sum(r < 1)), "max_spectral_radius": _nanmax(r),
+            "valid": int(np.sum(valid == 1)), "stable_valid": int(np.sum((r < 1) & (valid == 1))), "worst": worst}
+
+
 def _nanmax(a):
     a = np.asarray(a, float)
     return float(np.nanmax(a)) if np.isfinite(a).any() else None
-
-
-def _cell_speed(cells, v, vx, vy):
-    v = np.asarray(v, float)
-    if not np.isfinite(v).any():
-        return None
-    k = int(np.nanargmax(v))
-    return [float(vx[cells[k][0]]), float(vy[cells[k][1]])]
 
 
 def _start(arrays, i, j, nq):
@@ -777,4 +878,4 @@ def mujoco_check(runner: Runner, cells, commands, starts, seconds, ok, st, k: in
 
 __all__ = ["certify", "SectionController", "SectionParams", "Runner", "closed_loop", "stability", "sections_of",
            "coefficient_residual", "off_grid_check", "trusted", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
-           "VELOCITY_TOLERANCE", "STAGES"]
+           "VELOCITY_TOLERANCE", "STAGES", "DONE_ARRAY"]

@@ -117,21 +117,29 @@ class RobotInputs:
 def robot_inputs(ctrl_params, commands, mass: float, command_times=None, push_force=(0.0, 0.0, 0.0),
                  push_time: float = np.inf, push_phase: float = 0.0, push_duration: float = 0.0,
                  qpos_noise: float = 0.0, qvel_noise: float = 0.0, delay: int = 0, seed: int = 0) -> RobotInputs:
-    """RobotInputs of one robot (float32), by default unpushed, without noise or delay.
+    """RobotInputs of one robot (float32), by default unpushed, without noise or delay. The leaves are host
+    (NumPy) arrays, so that many robots stack on the host (`stack_inputs`) and reach the device in one
+    transfer per leaf; ctrl_params is kept as given.
 
     commands: (n_seg, 2) or (2,) [m/s]; command_times: (n_seg,) [s] (default: 0 for a single segment)."""
-    f32 = jnp.float32
+    f32 = np.float32
     commands = np.asarray(commands, np.float32).reshape(-1, 2)
     if command_times is None:
         if len(commands) != 1:
             raise ValueError(f"{len(commands)} command segments need their command_times")
         command_times = np.zeros(1)
     return RobotInputs(
-        ctrl_params=ctrl_params, commands=jnp.asarray(commands), command_times=jnp.asarray(command_times, f32),
-        push_force=jnp.asarray(push_force, f32), push_time=jnp.asarray(push_time, f32),
-        push_phase=jnp.asarray(push_phase, f32), push_duration=jnp.asarray(push_duration, f32),
-        qpos_noise=jnp.asarray(qpos_noise, f32), qvel_noise=jnp.asarray(qvel_noise, f32),
-        delay=jnp.asarray(delay, jnp.int32), mass=jnp.asarray(mass, f32), key=jax.random.PRNGKey(seed))
+        ctrl_params=ctrl_params, commands=commands, command_times=np.asarray(command_times, f32),
+        push_force=np.asarray(push_force, f32), push_time=np.asarray(push_time, f32),
+        push_phase=np.asarray(push_phase, f32), push_duration=np.asarray(push_duration, f32),
+        qpos_noise=np.asarray(qpos_noise, f32), qvel_noise=np.asarray(qvel_noise, f32),
+        delay=np.asarray(delay, np.int32), mass=np.asarray(mass, f32), key=np.asarray(jax.random.PRNGKey(seed)))
+
+
+def stack_inputs(robots: list) -> RobotInputs:
+    """One batched RobotInputs (leading axis: the robots) of a list of them, stacked on the host (NumPy):
+    a leaf per robot never becomes a device array of its own."""
+    return jax.tree_util.tree_map(lambda *x: np.stack([np.asarray(a) for a in x]), *robots)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -468,5 +476,5 @@ def rollout_mujoco(m, setup: Setup, controller: Controller, robot: RobotInputs, 
     return met, traj
 
 
-__all__ = ["SceneIds", "scene_ids", "RobotInputs", "robot_inputs", "Setup", "make_setup", "Metrics", "Frame",
+__all__ = ["SceneIds", "scene_ids", "RobotInputs", "robot_inputs", "stack_inputs", "Setup", "make_setup", "Metrics", "Frame",
            "Phys", "make_rollout", "rollout_mujoco", "CONTACT_DIST", "MIN_AIR_TIME"]
