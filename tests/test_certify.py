@@ -288,6 +288,7 @@ def _fake_rollouts(monkeypatch, C, falls=(), calls=None):
 
     class FakeRunner:
         def __init__(self, *a, **k):
+            self.n_caps = k.get("n_caps", 3)
             self.controller = {"preset": k.get("preset"), "params_file": None}
             self.m = type("M", (), {"nq": 23})()
             self.timing = {"compile_seconds": 0.0, "run_seconds": 0.0}
@@ -304,12 +305,19 @@ def _fake_rollouts(monkeypatch, C, falls=(), calls=None):
     def fake_stability(runner, orbits, eps, dims, width=None):
         calls.setdefault("stability", []).append([tuple(np.asarray(c).tolist()) for _, c in orbits])
         return [{"spectral_radius": 0.7, "valid": True, "leak": 0.1, "restart_residual": 0.001,
-                 "fixed_point_residual": 0.01, "spectral_radius_fixed_timing": 0.6, "dim": 36, "rollouts": 10,
+                 "fixed_point_residual": 0.01, "spectral_radius_fixed_timing": 0.6, "spectral_radius_plain": 0.65,
+                 "dim": 36, "rollouts": 10,
                  "eigenvalues": [[0.7, 0.0]], "guard_events": 1.0, "forced_restart_residual": 0.001} for _ in orbits]
+
+    def fake_decay(runner, items):
+        calls.setdefault("decay", []).append([tuple(np.asarray(c).tolist()) for _, c in items])
+        calls.setdefault("decay_caps", []).append(runner.n_caps)
+        return [{"rate": 0.6, "ok": True, "dev": np.ones((6, 6))} for _ in items]
 
     monkeypatch.setattr(C, "Runner", FakeRunner)
     monkeypatch.setattr(C, "closed_loop", fake_closed_loop)
     monkeypatch.setattr(C, "stability", fake_stability)
+    monkeypatch.setattr(C, "decay_rates", fake_decay)
     return calls
 
 
@@ -372,6 +380,31 @@ def test_missing_certifies_the_rest_and_merges_the_record(tmp_path, monkeypatch)
     assert meta["certificates"]["stability"]["count"] == 1 and len(meta["certificates"]["stability"]["runs"]) == 1
     with pytest.raises(C.CertifyError, match="other settings.*orbit_seconds"):
         C.certify(p, only=("stability",), seconds=2.0, missing=True)
+
+
+def test_decay_stage_stores_the_oracle_per_gait(tmp_path, monkeypatch):
+    """certify --only decay: the orbits' closed loop, then the decay oracle of every gait that survived in one call
+    (a runner recording 2 x DECAY_STRIDES + 1 sections); a fallen gait gets cert_decay_valid 0 and no rate; the
+    record's counts and `hzd gaits info` show it; --missing then finds nothing left."""
+    from hzd_jax.gaitlib.record import load_library_arrays
+    from hzd_jax.gaitlib.summary import format_summary, library_file_summary
+    from hzd_jax.lab import certify as C
+
+    p = _library(tmp_path)
+    calls = _fake_rollouts(monkeypatch, C, falls={(0.5, 0.0)})
+    r = C.certify(p, only=("decay",), seconds=2.0)
+    assert r["stages"] == ["decay"] and calls["decay"] == [[(0.0, 0.0)]]
+    assert calls["decay_caps"] == [2 * C.DECAY_STRIDES + 1] and "stability" not in calls
+    arrays, meta = load_library_arrays(p)
+    np.testing.assert_array_equal(arrays["cert_decay_rate"], [[0.6], [np.nan]])
+    np.testing.assert_array_equal(arrays["cert_decay_valid"], [[1.0], [0.0]])
+    d = meta["certificates"]["decay"]
+    assert (d["count"], d["valid"], d["decaying"], d["max_decay_rate"], d["worst"]) == (2, 1, 1, 0.6, [0.0, 0.0])
+    assert d["scale"] == C.DECAY_SCALE and d["controller"]["preset"] == "paper" and "cert_survived" not in arrays
+    s = library_file_summary(p)
+    assert s["certificates"]["decay"]["decaying"] == 1 and s["gaits"][0]["decay_rate"] == 0.6
+    assert "decay (rate < 1 per stride) on 1/2 (1 followed to the end), max rate 0.600" in format_summary(s)
+    assert C.certify(p, only=("decay",), seconds=2.0, missing=True)["gaits"] == 0
 
 
 def test_certify_rejects_bad_options(tmp_path):
@@ -494,7 +527,7 @@ def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
     arrays, meta = load_library_arrays(p)
     # per step: unforced restart, nominal + 2 x 36 forced at M, 2 forced at M -/+ 1, 2 x 36 unforced (crossing times)
     assert meta["certificates"]["stability"]["rollouts"] == 2 * (1 + 1 + 2 * 36 + 2 + 2 * 36)
-    assert np.isfinite(arrays["cert_spectral_radius_fixed_timing"][0, 0])
+    assert np.isfinite(arrays["cert_spectral_radius_fixed_timing"][0, 0]) and np.isfinite(arrays["cert_spectral_radius_plain"][0, 0])
     assert arrays["cert_restart_residual"][0, 0] < RESTART_MAX and arrays["cert_poincare_leak"][0, 0] < 0.25
     rho = arrays["cert_spectral_radius"][0, 0]
     assert 0.0 < rho < 1.0

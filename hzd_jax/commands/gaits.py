@@ -7,7 +7,7 @@
                                               (the polish stage alone: re-solve gaits continuation
                                               left on a worse optimum)
     hzd gaits info LIBRARY [--json]           (solver statistics, smoothness, certificates)
-    hzd gaits certify LIBRARY [--out LIBRARY2] [--only nlp,closed_loop,stability] [--gaits N] [--missing]
+    hzd gaits certify LIBRARY [--out LIBRARY2] [--only nlp,closed_loop,stability,decay] [--gaits N] [--missing]
                               [--seconds 20] [--off-grid N] [--check-mujoco K] [--json]
     hzd gaits plot LIBRARY --out DIR [--domain 0|1] [--json]
 
@@ -107,9 +107,9 @@ def _cmd_info(args) -> int:
 def _cmd_certify(args) -> int:
     from hzd_jax.commands._output import emit
     from hzd_jax.gaitlib.summary import format_summary, library_file_summary
-    from hzd_jax.lab.certify import certify
+    from hzd_jax.lab.certify import STAGES, certify
 
-    only = tuple(x.strip() for x in args.only.split(",") if x.strip()) if args.only else ("nlp", "closed_loop", "stability")
+    only = tuple(x.strip() for x in args.only.split(",") if x.strip()) if args.only else STAGES
     argv = ["hzd", "gaits", "certify", args.library] + [x for k, v in (
         ("--out", args.out), ("--only", args.only), ("--gaits", args.gaits), ("--seconds", args.seconds),
         ("--off-grid", args.off_grid or None), ("--check-mujoco", args.check_mujoco or None), ("--engine", args.engine),
@@ -181,11 +181,11 @@ def register(subparsers) -> None:
     a.set_defaults(func=_cmd_info)
 
     a = g.add_parser("certify", help="(re)compute a library file's per-gait certificates: NLP and inverse dynamics, "
-                                     "closed-loop walking, orbital stability (Poincare map); written into the file")
+                                     "closed-loop walking, orbital stability (Poincare map and its decay oracle); written into the file")
     a.add_argument("library", help="library file (.npz), built here or elsewhere")
     a.add_argument("--out", default=None, help="write the certified library here (default: rewrite LIBRARY in place)")
-    a.add_argument("--only", default=None, help="comma-separated stages among nlp,closed_loop,stability (default all; "
-                   "stability runs closed_loop too: its orbit comes from that run)")
+    a.add_argument("--only", default=None, help="comma-separated stages among nlp,closed_loop,stability,decay (default all; "
+                   "stability and decay run closed_loop too: their orbit comes from that run)")
     a.add_argument("--gaits", type=int, default=None, help="certify N gaits spread over the grid (default: every solved gait)")
     a.add_argument("--missing", action="store_true", help="only the gaits without the stages' certificates "
                    "(resumes a killed run; the file's settings must match this run's)")

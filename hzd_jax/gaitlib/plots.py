@@ -104,7 +104,9 @@ def _line_figure(rows, speed, speed_name, taus, title, path):
 
 
 #: Certificate maps of fig_certificates.png: (array, title).
-CERT_PANELS = (("cert_velocity_error", "velocity error [m/s]"), ("cert_spectral_radius", "spectral radius (stride map)"),
+CERT_PANELS = (("cert_velocity_error", "velocity error [m/s]"),
+               ("cert_spectral_radius_fixed_timing", "stride-map radius, fixed timing (trusted)"),
+               ("cert_decay_rate", "decay rate per stride (oracle)"),
                ("cert_output_rms", "output tracking RMS"), ("cert_tau_peak", "peak joint torque [N m]"),
                ("stat_dynamics_residual_mujoco", "mj_inverse residual (nodes)"),
                ("cert_id_residual_coef", "mj_inverse residual (coefficients)"))
@@ -125,8 +127,9 @@ def plot_certificates(arrays: dict, path) -> Path:
     cls = np.broadcast_to((np.abs(vy) < 1e-9)[None, :], solved.shape)
     sm = smoothness({k: arrays[k] for k in COEF_FIELDS}, solved, arrays.get("stat_objective"), cls)
     panels = [("smoothness deviation [neighbour steps]", sm["deviation"])]
-    panels += [(t, np.where(solved, np.asarray(arrays[k], float), np.nan)) for k, t in CERT_PANELS
-               if k in arrays and np.isfinite(np.asarray(arrays[k], float)).any()]
+    trusted = np.asarray(arrays.get("cert_stability_valid", np.ones(solved.shape)), float) == 1
+    panels += [(t, np.where(solved & (trusted | (not k.startswith("cert_spectral"))), np.asarray(arrays[k], float), np.nan))
+               for k, t in CERT_PANELS if k in arrays and np.isfinite(np.asarray(arrays[k], float)).any()]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4), squeeze=False, constrained_layout=True)
     X, Y = np.meshgrid(vx, vy, indexing="ij")
     fell = solved & ("cert_survived" in arrays) & (np.nan_to_num(np.asarray(arrays.get("cert_survived", np.ones_like(X)),

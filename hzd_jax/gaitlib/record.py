@@ -60,10 +60,13 @@ CERT_ARRAYS = {
     "cert_tau_peak": "closed loop: peak joint torque over the motors [N m]",
     "cert_spectral_radius": "spectral radius of the stride (Poincare) map [-]",
     "cert_spectral_radius_fixed_timing": "the same without the impact-timing term (impact at the nominal control step) [-]",
+    "cert_spectral_radius_plain": "the same from central differences of the unforced closed loop (impact where its guard fires) [-]",
     "cert_stability_valid": "the stride map's linearization is trusted: leak, restart and fixed-point residuals within bounds (1/0)",
     "cert_fixed_point_residual": "distance of the closed loop's last two left-stance section states (reduced coordinates)",
     "cert_poincare_leak": "part of the perturbed images outside the reduced coordinates (root-sum-square, relative)",
     "cert_restart_residual": "unperturbed one-step restart against the recorded next section state (reduced coordinates)",
+    "cert_decay_rate": "per-stride decay of random perturbations of the closed loop (the nonlinear oracle) [-]",
+    "cert_decay_valid": "1 where every perturbed closed loop of the decay oracle reached every section [-]",
 }
 
 

@@ -54,7 +54,8 @@ CERT_ROWS = (("stat_dynamics_residual_mujoco", "id_residual_nodes", ".1e"), ("ce
              ("cert_smooth_deviation", "smooth_deviation", ".2f"), ("cert_velocity_error", "velocity_error [m/s]", ".3f"),
              ("cert_output_rms", "output_rms", ".4f"), ("cert_tau_peak", "tau_peak [N m]", ".0f"),
              ("cert_spectral_radius", "spectral_radius", ".3f"),
-             ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing", ".3f"))
+             ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing", ".3f"),
+             ("cert_spectral_radius_plain", "spectral_radius_plain", ".3f"), ("cert_decay_rate", "decay_rate", ".3f"))
 
 
 def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
@@ -92,6 +93,21 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
                              "stable_valid": None if va is None else int(((rho < 1) & (va == 1))[done].sum()),
                              "mujoco_check": sm_meta.get("mujoco_check"),
                              "controller": _controller_label(sm_meta.get("controller"))}
+        if va is not None:  # over the trusted linearizations, with and without the timing term
+            ok = done & (va == 1)
+            fixed = np.asarray(arrays.get("cert_spectral_radius_fixed_timing", np.full(rho.shape, np.nan)), float)
+            cert["stability"].update(
+                max_valid=float(rho[ok].max()) if ok.any() else None,
+                stable_valid_fixed_timing=int((fixed[ok] < 1).sum()),
+                max_valid_fixed_timing=float(np.nanmax(fixed[ok])) if np.isfinite(fixed[ok]).any() else None)
+    if "cert_decay_rate" in arrays:
+        rate = np.asarray(arrays["cert_decay_rate"], float)
+        valid = np.asarray(arrays["cert_decay_valid"], float)
+        done = solved & np.isfinite(valid)
+        cert["decay"] = {"checked": int(done.sum()), "decaying": int((rate[done] < 1).sum()),
+                         "valid": int((valid[done] == 1).sum()),
+                         "max_decay_rate": float(np.nanmax(rate[done])) if np.isfinite(rate[done]).any() else None,
+                         "controller": _controller_label((cm.get("decay") or {}).get("controller"))}
     if cm.get("off_grid"):
         cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",
                                                                "worst_velocity_error")}
@@ -161,7 +177,13 @@ def format_summary(s: dict) -> str:
         lines.append(f"  stability ({c.get('controller')}): spectral radius < 1 for {c['stable']}/{c['checked']}, max "
                      f"{f(c.get('max_spectral_radius'), '.3f')}"
                      + ("" if c.get("valid") is None else
-                        f"; linearization valid for {c['valid']}/{c['checked']} ({c['stable_valid']} of them < 1)"))
+                        f"; linearization trusted for {c['valid']}/{c['checked']}: < 1 for {c['stable_valid']} of them "
+                        f"(max {f(c.get('max_valid'), '.3f')}), without the timing term {c['stable_valid_fixed_timing']} "
+                        f"(max {f(c.get('max_valid_fixed_timing'), '.3f')})"))
+    if cert.get("decay"):
+        c = cert["decay"]
+        lines.append(f"  decay oracle ({c.get('controller')}): perturbations decay (rate < 1 per stride) on "
+                     f"{c['decaying']}/{c['checked']} ({c['valid']} followed to the end), max rate {f(c.get('max_decay_rate'), '.3f')}")
     if cert.get("off_grid"):
         c = cert["off_grid"]
         lines.append(f"  off grid ({c.get('controller')}): {c['walked']}/{c['commands']} random commands walk "

@@ -1,6 +1,6 @@
 """Per-gait certificates of a gait library (`hzd gaits certify LIBRARY`): NLP, closed loop, orbital stability.
 
-    result = certify(library, out=None, only=("nlp", "closed_loop", "stability"), gaits=None, seconds=20.0)
+    result = certify(library, out=None, only=("nlp", "closed_loop", "stability", "decay"), gaits=None, seconds=20.0)
 
 Certificates (arrays cert_<name> (n_vx, n_vy) in the library file, NaN where not computed; the
 settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRAYS lists them):
@@ -24,6 +24,10 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     with it one step earlier / later and the 2 x 36 unforced (the timing term); batched over as many gaits
     as fill a chunk, the file written after each batch (`missing=True` resumes a killed run).
     cert_stability_valid flags a linearization that is not trusted (`trusted`; 0 for a gait that fell).
+  - decay: the nonlinear oracle (`decay_rates`): DECAY_DIRS random perturbations of each orbit's left-stance
+    section state, the unforced closed loop followed for DECAY_STRIDES strides, all gaits in one batched call;
+    cert_decay_rate the per-stride growth (geometric mean), cert_decay_valid 0 where a loop did not reach
+    every section. It is reproducible across devices where the stride map's timing term is not.
   - off_grid (`off_grid=N`): N random commands uniform in the grid's box, each walked for `seconds`
     from the nearest gait's initial state in one batched run: survived and velocity error.
 With engine="mujoco" the same rollouts run one by one in MuJoCo C (the independent oracle; used by
@@ -46,7 +50,7 @@ from ..sim.metrics import SETTLE_TIME
 
 #: Velocity error a walking gait must stay within (the issue's target) [m/s].
 VELOCITY_TOLERANCE = 0.05
-STAGES = ("nlp", "closed_loop", "stability")
+STAGES = ("nlp", "closed_loop", "stability", "decay")
 #: Recorded frames per second of the certificate rollouts (only the last frame's section data is read).
 RECORD_HZ = 10
 #: Length of a one-step stability rollout [s] (a step ends by the time fallback, tau_max = 1, at 0.4 s).
@@ -65,6 +69,12 @@ EPS = 1e-2
 LEAK_MAX = 0.25
 RESTART_MAX = 0.02
 FIXED_POINT_MAX = 0.1
+#: The decay oracle (`decay_rates`): random perturbations of this size (in finite-difference steps) along this
+#: many directions, followed for this many strides. At 0.3 some perturbed closed loops fell (nonlinear); at 0.05
+#: the deviations stay 1-2 orders above the float32 jitter after 6 strides (CPU, 3 gaits).
+DECAY_SCALE = 0.05
+DECAY_DIRS = 6
+DECAY_STRIDES = 6
 
 
 class CertifyError(ValueError):
@@ -496,32 +506,47 @@ def sections_of(cl: dict) -> list:
 
 def perturbation_decay(runner: Runner, section: dict, command, side: str = "left", scale: float = 0.02,
                        n_dirs: int = 4, seed: int = 0) -> dict:
-    """The sanity oracle of the stride map's spectral radius: the closed loop restarted (unforced) from a
-    section state and from n_dirs random perturbations of it (size `scale` in reduced coordinates, each
-    coordinate scaled by poincare.default_eps), the section states of runner.n_caps steps recorded, and the
-    deviation from the unperturbed run measured in the start's chart at every second section (one per
-    stride). Returns dev (n_dirs, n_strides) and the fitted per-stride decay rate (geometric mean of the
-    ratio of successive deviations, over the strides above the first)."""
+    """The sanity oracle of the stride map's spectral radius at one orbit: `decay_rates` of [(section, command)]."""
+    return decay_rates(runner, [(section, command)], side, scale, n_dirs, seed)[0]
+
+
+def decay_rates(runner: Runner, items: list, side: str = "left", scale: float = DECAY_SCALE, n_dirs: int = DECAY_DIRS,
+                seed: int = 0, width: int | None = None) -> list[dict]:
+    """The nonlinear oracle of orbital stability, per (section, command) of `items`, all in one batched call: the
+    closed loop restarted (unforced) from the section state and from n_dirs random perturbations of it (size
+    `scale` in reduced coordinates, each coordinate scaled by poincare.default_eps), the section states of
+    runner.n_caps steps recorded, and the deviation from the unperturbed run measured in the start's chart at
+    every second section (one per stride). Per item: dev (n_dirs, n_strides), the fitted per-stride decay
+    rate (geometric mean of the ratio of successive deviations, over the strides above the first; NaN unless
+    every rollout reached every section) and ok."""
     from .poincare import Chart, default_eps
 
-    ch = Chart.at(runner.m, side, section["q"], section["qd"], section["c"])
-    rng = np.random.default_rng(seed)
-    e = default_eps(ch, 1.0)
-    pts = [(ch.q, ch.qd, ch.c)] + [ch.point(scale * e * d / np.linalg.norm(d)) for d in rng.normal(size=(n_dirs, ch.dim))]
-    params = [runner.params(command, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
-                            n_start=SECTION_STEPS, n_cap=1) for _, _, c in pts]
-    seconds = (runner.n_caps + 1) * STEP_TIME
-    cols, ex = runner.run(seconds, [(q, qd) for q, qd, _ in pts], params, [command] * len(pts))
+    dirs = None  # the same directions for every item (a gait's result does not depend on the batch)
+    starts, params, cmds, charts = [], [], [], []
+    for section, command in items:
+        ch = Chart.at(runner.m, side, section["q"], section["qd"], section["c"])
+        e = default_eps(ch, 1.0)
+        dirs = np.random.default_rng(seed).normal(size=(n_dirs, ch.dim)) if dirs is None else dirs
+        pts = [(ch.q, ch.qd, ch.c)] + [ch.point(scale * e * d / np.linalg.norm(d)) for d in dirs]
+        starts += [(q, qd) for q, qd, _ in pts]
+        params += [runner.params(command, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
+                                 n_start=SECTION_STEPS, n_cap=1) for _, _, c in pts]
+        cmds += [command] * len(pts)
+        charts.append((ch, e))
+    cols, ex = runner.run((runner.n_caps + 1) * STEP_TIME, starts, params, cmds, width)
     idx = list(range(1, runner.n_caps, 2))  # sections of the start's stance, one per stride
-    dev = np.zeros((n_dirs, len(idx)))
-    base = [ch.coords(ex["cap_x"][0, s][:23], ex["cap_x"][0, s][23:], ex["cap_c"][0, s])[0] for s in idx]
-    for r in range(1, len(pts)):
-        for j, s in enumerate(idx):
-            a, _ = ch.coords(ex["cap_x"][r, s][:23], ex["cap_x"][r, s][23:], ex["cap_c"][r, s])
-            dev[r - 1, j] = np.linalg.norm((a - base[j]) / e)
-    ok = bool(cols["survived"].all() and (ex["cap_k"][:, idx] >= 0).all())
-    ratio = dev[:, 1:] / dev[:, :-1]
-    return {"dev": dev, "rate": float(np.exp(np.mean(np.log(ratio)))) if ok else float("nan"), "ok": ok}
+    out = []
+    for g, (ch, e) in enumerate(charts):
+        rows = range(g * (n_dirs + 1), (g + 1) * (n_dirs + 1))
+        x, c = ex["cap_x"][list(rows)], ex["cap_c"][list(rows)]
+        base = [ch.coords(x[0, s][:23], x[0, s][23:], c[0, s])[0] for s in idx]
+        dev = np.array([[np.linalg.norm((ch.coords(x[r, s][:23], x[r, s][23:], c[r, s])[0] - base[j]) / e)
+                         for j, s in enumerate(idx)] for r in range(1, n_dirs + 1)])
+        ok = bool(cols["survived"][list(rows)].all() and (ex["cap_k"][list(rows)][:, idx] >= 0).all())
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rate = float(np.exp(np.mean(np.log(dev[:, 1:] / dev[:, :-1])))) if ok else float("nan")
+        out.append({"dev": dev, "rate": rate, "ok": ok})
+    return out
 
 
 def coefficient_residual(m, arrays: dict, i: int, j: int) -> float:
@@ -582,13 +607,17 @@ def _select(solved: np.ndarray, n: int | None) -> list[tuple[int, int]]:
 
 
 #: The array whose entry says a gait's stage was certified (`missing`: the gaits without it).
-DONE_ARRAY = {"nlp": "cert_id_residual_coef", "closed_loop": "cert_survived", "stability": "cert_stability_valid"}
+DONE_ARRAY = {"nlp": "cert_id_residual_coef", "closed_loop": "cert_survived", "stability": "cert_stability_valid",
+              "decay": "cert_decay_valid"}
 #: A stage's arrays and the settings its record must share with the file's to be merged into it.
 STAGE_ARRAYS = {"closed_loop": ("cert_survived", "cert_velocity_error", "cert_output_rms", "cert_tau_peak"),
                 "stability": ("cert_spectral_radius", "cert_stability_valid", "cert_fixed_point_residual",
-                              "cert_poincare_leak", "cert_restart_residual", "cert_spectral_radius_fixed_timing")}
+                              "cert_poincare_leak", "cert_restart_residual", "cert_spectral_radius_fixed_timing",
+                              "cert_spectral_radius_plain"),
+                "decay": ("cert_decay_rate", "cert_decay_valid")}
 STAGE_SETTINGS = {"closed_loop": ("controller", "seconds", "velocity_tolerance"),
-                  "stability": ("controller", "orbit_seconds", "section", "coordinates", "eps")}
+                  "stability": ("controller", "orbit_seconds", "section", "coordinates", "eps"),
+                  "decay": ("controller", "orbit_seconds", "section", "scale", "directions", "strides", "seed")}
 
 
 def _device() -> str:
@@ -623,7 +652,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     # the orbit's section states come from a closed-loop run; its certificate is stored only when asked for (the
     # file's may be another controller's)
     keep_closed_loop = "closed_loop" in only
-    if "stability" in only and not keep_closed_loop:
+    if ("stability" in only or "decay" in only) and not keep_closed_loop:
         only = only + ("closed_loop",)
     if not seconds > 0:
         raise CertifyError(f"--seconds must be positive, got {seconds}")
@@ -731,9 +760,10 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
             f"{VELOCITY_TOLERANCE} m/s (worst {_nanmax(cl['velocity_error'])}, {rec['wall_seconds']:.0f} s, "
             f"compile {runner.timing['compile_seconds']:.0f} s)")
         save()
-    if "stability" in only:
+    if "stability" in only or "decay" in only:
         ok = [k for k in range(len(cells)) if cl["survived"][k] and (cl["cap_k"][k] >= 0).all()]
         fell = [cells[k] for k in range(len(cells)) if k not in ok]
+    if "stability" in only:
         rec = {"controller": runner.controller, "orbit_seconds": seconds,
                "map": "stride (left step then right step), each step's Jacobian by central differences",
                "section": f"{SECTION_STEPS} control steps after the controller's impact",
@@ -743,8 +773,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
                "eigenvalues": {}}
         adopt("stability", rec)
         put("cert_stability_valid", [0.0] * len(fell), at=fell)  # no orbit: not trusted
-        for name in ("cert_spectral_radius", "cert_spectral_radius_fixed_timing", "cert_fixed_point_residual",
-                     "cert_poincare_leak", "cert_restart_residual"):
+        for name in ("cert_spectral_radius", "cert_spectral_radius_fixed_timing", "cert_spectral_radius_plain",
+                     "cert_fixed_point_residual", "cert_poincare_leak", "cert_restart_residual"):
             put(name, [np.nan] * len(fell), at=fell)
         rec.update(_stability_counts(cert, shape, vx, vy))
         per_batch = max(1, chunk // (2 * _rows(1 + 2 * 36, True)))  # gaits whose one-step rollouts fill a chunk
@@ -759,7 +789,8 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
             put("cert_stability_valid", [float(trusted(s)) for s in st], at=at)
             for name, key in (("cert_fixed_point_residual", "fixed_point_residual"), ("cert_poincare_leak", "leak"),
                               ("cert_restart_residual", "restart_residual"),
-                              ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing")):
+                              ("cert_spectral_radius_fixed_timing", "spectral_radius_fixed_timing"),
+                              ("cert_spectral_radius_plain", "spectral_radius_plain")):
                 put(name, [s[key] for s in st], at=at)
             rec["eigenvalues"].update({f"{vx[i]:+.2f},{vy[j]:+.2f}": s["eigenvalues"] for (i, j), s in zip(at, st)})
             run_rec.update(stability_rollouts=int(sum(s["rollouts"] for s in st_all)),
@@ -776,6 +807,25 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
             rec["mujoco_check"] = mujoco_check(runner, cells, commands, starts, seconds, ok, st_all,
                                                check_mujoco, eps, dims, vx, vy)
             say(f"MuJoCo C check: {rec['mujoco_check']}")
+    if "decay" in only:
+        rec = {"controller": runner.controller, "orbit_seconds": seconds,
+               "section": f"{SECTION_STEPS} control steps after the controller's impact (left stance)",
+               "scale": DECAY_SCALE, "directions": DECAY_DIRS, "strides": DECAY_STRIDES, "seed": 0}
+        adopt("decay", rec)
+        put("cert_decay_valid", [0.0] * len(fell), at=fell)
+        put("cert_decay_rate", [np.nan] * len(fell), at=fell)
+        rd = Runner(str(library), engine, chunk, n_caps=2 * DECAY_STRIDES + 1, preset=preset, params_file=params_file)
+        t1 = time.perf_counter()
+        res = decay_rates(rd, [(sections_of(cl)[k][0], commands[k]) for k in ok]) if ok else []
+        at = [cells[k] for k in ok]
+        put("cert_decay_rate", [r["rate"] for r in res], at=at)
+        put("cert_decay_valid", [float(r["ok"]) for r in res], at=at)
+        run_rec.update(decay_rollouts=len(ok) * (DECAY_DIRS + 1), decay_seconds=time.perf_counter() - t1,
+                       decay_compile_seconds=rd.timing["compile_seconds"])
+        rec.update(_decay_counts(cert, shape, vx, vy))
+        save()
+        say(f"decay: {rec['decaying']}/{rec['count']} of the file's with decay rate < 1 (max {rec['max_decay_rate']}), "
+            f"{time.perf_counter() - t1:.0f} s")
     if off_grid:
         runner = runner or Runner(str(library), engine, chunk, preset=preset, params_file=params_file)
         cmeta["off_grid"] = {**off_grid_check(runner, arrays, off_grid, seconds, off_grid_seed),
@@ -814,6 +864,19 @@ def _stability_counts(cert: dict, shape, vx, vy) -> dict:
         worst = [float(vx[i]), float(vy[j])]
     return {"count": int(done.sum()), "stable": int(np.sum(r < 1)), "max_spectral_radius": _nanmax(r),
             "valid": int(np.sum(valid == 1)), "stable_valid": int(np.sum((r < 1) & (valid == 1))), "worst": worst}
+
+
+def _decay_counts(cert: dict, shape, vx, vy) -> dict:
+    """The decay record's counts over every gait of the file that has the certificate."""
+    rate, valid = np.asarray(cert["cert_decay_rate"], float), np.asarray(cert["cert_decay_valid"], float)
+    done = np.isfinite(valid)
+    r = np.where(done, rate, np.nan)
+    worst = None
+    if np.isfinite(r).any():
+        i, j = np.unravel_index(int(np.nanargmax(r)), shape)
+        worst = [float(vx[i]), float(vy[j])]
+    return {"count": int(done.sum()), "valid": int(np.sum(valid == 1)), "decaying": int(np.sum(r < 1)),
+            "max_decay_rate": _nanmax(r), "worst": worst}
 
 
 def _nanmax(a):
@@ -877,5 +940,5 @@ def mujoco_check(runner: Runner, cells, commands, starts, seconds, ok, st, k: in
 
 
 __all__ = ["certify", "SectionController", "SectionParams", "Runner", "closed_loop", "stability", "sections_of",
-           "coefficient_residual", "off_grid_check", "trusted", "mujoco_check", "capture_index", "perturbation_decay", "CertifyError",
+           "coefficient_residual", "off_grid_check", "trusted", "mujoco_check", "capture_index", "perturbation_decay", "decay_rates", "CertifyError",
            "VELOCITY_TOLERANCE", "STAGES", "DONE_ARRAY"]
