@@ -299,7 +299,7 @@ def _fake_rollouts(monkeypatch, C, falls=(), calls=None):
         survived = np.array([tuple(c) not in falls for c in np.asarray(commands).tolist()])
         return {"cells": list(cells), "survived": survived, "velocity_error": np.full(n, 0.3),
                 "walks": np.zeros(n, bool), "out_rmse": np.zeros(n), "tau_peak": np.zeros(n),
-                "cap_x": np.zeros((n, 3, 45)), "cap_c": np.zeros((n, 3, 6)), "cap_event": np.ones((n, 3), bool),
+                "cap_x": np.zeros((n, 3, 45)), "cap_c": np.zeros((n, 3, 6)), "cap_m": np.zeros((n, 3, 10)), "cap_event": np.ones((n, 3), bool),
                 "cap_tau": np.zeros((n, 3)), "cap_k": np.full((n, 3), 500)}
 
     def fake_stability(runner, orbits, eps, dims, width=None):
@@ -512,6 +512,31 @@ def test_restart_from_a_section_state_reproduces_the_next_one(tmp_path):
         ch = Chart.at(r.m, "right" if side == "left" else "left", z["q"], z["qd"], z["c"])
         a, _ = ch.coords(ex["cap_x"][i, 0, :23], ex["cap_x"][i, 0, 23:], ex["cap_c"][i, 0])
         assert np.linalg.norm(a) < 1e-3, (side, np.linalg.norm(a))
+
+
+@pytest.mark.slow
+def test_restart_restores_the_adaptation_memory(tmp_path):
+    """MuJoCo C, (0.5, 0), robust_push (its feedforward scale adapts): the section records the adaptation memory and
+    a restart from a left section state with it reaches the recorded next section state (state and memory, within
+    float32 recording: measured 2e-4 and 6e-5);
+    restarted with a fresh controller's memory it does not (the memory is part of the state)."""
+    from hzd_jax.lab.certify import FRESH_MEMORY, SECTION_STEPS, Runner, closed_loop, sections_of
+    from hzd_jax.lab.poincare import Chart
+
+    p = _library(tmp_path, ("gait_vx+0.50_vy+0.00.npz",))
+    r = Runner(str(p), "mujoco", preset="robust_push")
+    cmd = np.array([0.5, 0.0])
+    cl = closed_loop(r, [(0, 0)], cmd[None], [r.spec.initial_state(cmd)], 4.0)
+    z0, z1 = sections_of(cl)[0][:2]
+    assert abs(z0["m"][0] - 1.0) > 1e-3  # the estimate moved off a fresh controller's 1
+    c = z0["c"]
+    params = [r.params(cmd, v_last=c[:2], v_mean=c[2:4], v_int=c[4:], n_start=SECTION_STEPS, n_cap=1, memory=m)
+              for m in (z0["m"], FRESH_MEMORY)]
+    cols, ex = r.run(0.5, [(z0["q"], z0["qd"])] * 2, params, [cmd, cmd])
+    ch = Chart.at(r.m, "right", z1["q"], z1["qd"], z1["c"])
+    res = [np.linalg.norm(ch.coords(ex["cap_x"][i, 0, :23], ex["cap_x"][i, 0, 23:], ex["cap_c"][i, 0])[0]) for i in (0, 1)]
+    assert res[0] < 1e-3 and np.abs(ex["cap_m"][0, 0] - z1["m"]).max() < 5e-4, (res, ex["cap_m"][0, 0], z1["m"])
+    assert res[1] > 10 * res[0], res
 
 
 @pytest.mark.slow

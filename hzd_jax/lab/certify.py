@@ -24,6 +24,8 @@ settings and a summary in meta["certificates"]; hzd_jax.gaitlib.record.CERT_ARRA
     with it one step earlier / later and the 2 x 36 unforced (the timing term); batched over as many gaits
     as fill a chunk, the file written after each batch (`missing=True` resumes a killed run).
     cert_stability_valid flags a linearization that is not trusted (`trusted`; 0 for a gait that fell).
+    A controller that adapts (ff_scale, out_int: `robust`, `robust_push`) has its adaptation memory recorded
+    at the section and restored on every restart; it is not perturbed (outside the reduced coordinates).
   - decay: the nonlinear oracle (`decay_rates`): DECAY_DIRS random perturbations of each orbit's left-stance
     section state, the unforced closed loop followed for DECAY_STRIDES strides, all gaits in one batched call;
     cert_decay_rate the per-stride growth (geometric mean), cert_decay_valid 0 where a loop did not reach
@@ -64,6 +66,10 @@ SECTION_STEPS = 120
 #: (a float32-rounding change of a section state moves the next one by ~5e-3 through the touch-down; at 1e-3
 #: the Jacobian was noise: MuJoCo C spectral radius 0.99 against MJX 1.08, top eigenvector not reproduced).
 EPS = 1e-2
+#: The controller's adaptation states recorded at a section and restored on a restart (not perturbed: outside
+#: the reduced coordinates): ff_scale (1) and out_int (9); FRESH_MEMORY is a fresh controller's.
+MEMORY = 10
+FRESH_MEMORY = np.r_[1.0, np.zeros(MEMORY - 1)]
 #: Validity of a stride-map certificate (cert_stability_valid): the leak of the perturbed images out of the
 #: reduced coordinates, the unforced restart residual and the fixed-point residual (reduced coordinates).
 LEAK_MAX = 0.25
@@ -92,14 +98,16 @@ class SectionParams:
     """Per-robot params of SectionController: inner (the walking controller's Params); the controller state
     to start from (a section state's controller part): stance_right () bool, v_last (2,) [m/s], v_mean (2,)
     [m/s] the mean of the step's velocity samples so far, v_int (2,) [m], n_start () int32 control steps
-    since the step's impact (0: a fresh step); n_cap () int32: the section states after the impacts
-    n_cap, n_cap + 1, ... are recorded (n_start > 0 counts the start as impact 0)."""
+    since the step's impact (0: a fresh step); memory (MEMORY,) the adaptation states (ff_scale, out_int; a
+    fresh controller's: 1, 0); n_cap () int32: the section states after the impacts n_cap, n_cap + 1, ...
+    are recorded (n_start > 0 counts the start as impact 0)."""
 
     inner: object
     stance_right: jax.Array
     v_last: jax.Array
     v_mean: jax.Array
     v_int: jax.Array
+    memory: jax.Array
     n_start: jax.Array
     n_cap: jax.Array
 
@@ -114,6 +122,7 @@ class SectionState:
     tau_last: jax.Array   # () guard crossing's continuous time of the last impact minus its control step [steps]
     cap_x: jax.Array      # (n_caps, 45) section states
     cap_c: jax.Array      # (n_caps, 6) v_bar_{k-1}, v_mean, v_int there
+    cap_m: jax.Array      # (n_caps, MEMORY) the adaptation states there (restored on a restart, not perturbed)
     cap_event: jax.Array  # (n_caps,) bool: ev_last of the impact before each section state
     cap_tau: jax.Array    # (n_caps,) tau_last of the impact before each section state
     cap_k: jax.Array      # (n_caps,) int32 control step of each section state (-1: not reached)
@@ -153,6 +162,8 @@ class SectionController:
         dt = obs.qpos.dtype
         n0 = params.n_start.astype(dt)
         inner = dataclasses.replace(inner, v_int=jnp.asarray(params.v_int, inner.v_int.dtype),
+                                    ff_scale=params.memory[0].astype(inner.ff_scale.dtype),
+                                    out_int=params.memory[1:].astype(inner.out_int.dtype),
                                     t_impact=jnp.asarray(obs.time, dt) - n0 * CONTROL_DT,
                                     v_sum=(params.v_mean * n0).astype(inner.v_sum.dtype),
                                     n_samples=n0.astype(inner.n_samples.dtype),
@@ -163,6 +174,7 @@ class SectionController:
                             n_imp=jnp.zeros((), jnp.int32), k_imp=-params.n_start.astype(jnp.int32),
                             ev_last=jnp.zeros((), bool), tau_last=jnp.zeros((), dt),
                             cap_x=jnp.tile(x[None], (nc, 1)), cap_c=jnp.zeros((nc, 6), dt),
+                            cap_m=jnp.zeros((nc, MEMORY), dt),
                             cap_event=jnp.zeros(nc, bool), cap_tau=jnp.zeros(nc, dt),
                             cap_k=jnp.full(nc, -1, jnp.int32), p_start=obs.qpos[:2], s_prev=jnp.zeros(2, dt),
                             s_cur=jnp.zeros(2, dt), k_start=jnp.asarray(-1, jnp.int32),
@@ -179,6 +191,8 @@ class SectionController:
         hit = at & (st.n_imp - params.n_cap == jnp.arange(self.n_caps))  # (n_caps,)
         cap_x = jnp.where(hit[:, None], x[None], st.cap_x)
         cap_c = jnp.where(hit[:, None], c[None], st.cap_c)
+        mem = jnp.concatenate([st.inner.ff_scale[None], st.inner.out_int]).astype(dt)
+        cap_m = jnp.where(hit[:, None], mem[None], st.cap_m)
         cap_event = jnp.where(hit, st.ev_last, st.cap_event)
         cap_tau = jnp.where(hit, st.tau_last, st.cap_tau)
         cap_k = jnp.where(hit, k, st.cap_k)
@@ -208,12 +222,12 @@ class SectionController:
         new = SectionState(
             inner=inner, g_prev=g, n_imp=n_imp, k_imp=jnp.where(imp, k, st.k_imp),
             ev_last=jnp.where(imp, g <= 0.0, st.ev_last), tau_last=jnp.where(imp, tau_cross, st.tau_last),
-            cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_tau=cap_tau, cap_k=cap_k,
+            cap_x=cap_x, cap_c=cap_c, cap_m=cap_m, cap_event=cap_event, cap_tau=cap_tau, cap_k=cap_k,
             p_start=jnp.where(imp, q[:2], st.p_start), s_prev=jnp.where(imp, st.s_cur, st.s_prev),
             s_cur=jnp.where(imp, jnp.zeros(2, dt), s_cur), k_start=jnp.where(imp, k, st.k_start),
             verr_max=jnp.where(judged, jnp.maximum(st.verr_max, err), st.verr_max),
             n_judged=st.n_judged + judged.astype(jnp.int32))
-        extra = dict(cap_x=cap_x, cap_c=cap_c, cap_event=cap_event, cap_tau=cap_tau, cap_k=cap_k, n_imp=n_imp,
+        extra = dict(cap_x=cap_x, cap_c=cap_c, cap_m=cap_m, cap_event=cap_event, cap_tau=cap_tau, cap_k=cap_k, n_imp=n_imp,
                      verr_max=new.verr_max, n_judged=new.n_judged)
         return ctrl, new, ControlInfo(tracking_error=info.y, phase=jnp.clip(info.tau, 0.0, 1.0), impact=imp,
                                       extra=extra)
@@ -263,9 +277,10 @@ class Runner:
         return {"preset": self.preset, "params_file": None if self.params_file is None else str(self.params_file)}
 
     def params(self, command, stance_right=False, v_last=None, v_int=(0.0, 0.0), v_mean=(0.0, 0.0), n_start=0,
-               n_cap=10 ** 6, impact_after: int | None = None) -> SectionParams:
+               n_cap=10 ** 6, impact_after: int | None = None, memory=None) -> SectionParams:
         """SectionParams of one robot. impact_after = M: the step's impact forced at the M-th control step after
-        the start (the time fallback tau_max set to it, the foot-height guard off: impact_tau_min out of reach)."""
+        the start (the time fallback tau_max set to it, the foot-height guard off: impact_tau_min out of reach);
+        memory: the adaptation states to start from (default a fresh controller's)."""
         from ..control.gaits import clip_to_grid
 
         dt = self._inner.kp.dtype
@@ -281,8 +296,9 @@ class Runner:
             T = self.ctl.lab.walking.step_time
             inner = inner.replace(tau_max=np.asarray((int(n_start) + int(impact_after)) * CONTROL_DT / T, dt),
                                   impact_tau_min=np.asarray(1e3, dt))
+        mem = FRESH_MEMORY if memory is None else memory
         return SectionParams(inner=inner, stance_right=np.asarray(bool(stance_right)), v_last=vl,
-                             v_mean=np.asarray(v_mean, dt), v_int=np.asarray(v_int, dt),
+                             v_mean=np.asarray(v_mean, dt), v_int=np.asarray(v_int, dt), memory=np.asarray(mem, dt),
                              n_start=np.asarray(int(n_start), np.int32), n_cap=np.asarray(int(n_cap), np.int32))
 
     def run(self, seconds: float, starts, params, commands, width: int | None = None) -> tuple[dict, dict]:
@@ -404,13 +420,14 @@ def stability(runner: Runner, orbits: list, eps_scale: float = None, dims: int |
             timed = bool(z_next["event"])
             ch = Chart.at(m, side, z["q"], z["qd"], z["c"])
             pts = [(ch.q, ch.qd, ch.c)] + perturbations(ch, default_eps(ch, eps_scale), dims)
-            add((z["q"], z["qd"], z["c"]), cmd, side)  # unforced restart from the recorded state itself
+            mem = z.get("m")
+            add((z["q"], z["qd"], z["c"]), cmd, side, memory=mem)  # unforced restart from the recorded state itself
             for pt in pts:
-                add(pt, cmd, side, impact_after=M)
+                add(pt, cmd, side, impact_after=M, memory=mem)
             for dm in ((-1, 1) if timed else ()):
-                add(pts[0], cmd, side, impact_after=M + dm)
+                add(pts[0], cmd, side, impact_after=M + dm, memory=mem)
             for pt in (pts[1:] if timed else ()):  # the plain closed loop: where the guard really crosses
-                add(pt, cmd, side)
+                add(pt, cmd, side, memory=mem)
             jobs.append((g, side, ch, pts, z_next, timed))
     count = {}
     for g, _, _, pts, _, timed in jobs:
@@ -493,12 +510,12 @@ def trusted(s: dict) -> bool:
 
 def sections_of(cl: dict) -> list:
     """The recorded section states of each gait of a closed_loop result: per gait a list of dicts q (23,),
-    qd (22,), c (6,) (v_bar_{k-1}, v_mean, v_int), k (control step), event (the impact before it came from
+    qd (22,), c (6,) (v_bar_{k-1}, v_mean, v_int), m (MEMORY,) the adaptation states, k (control step), event (the impact before it came from
     the guard), tau (its guard crossing's time minus its control step) (left stance first)."""
     out = []
     for i in range(len(cl["cells"])):
         out.append([dict(q=cl["cap_x"][i, s, :23].astype(float), qd=cl["cap_x"][i, s, 23:].astype(float),
-                         c=cl["cap_c"][i, s].astype(float), k=int(cl["cap_k"][i, s]),
+                         c=cl["cap_c"][i, s].astype(float), m=cl["cap_m"][i, s].astype(float), k=int(cl["cap_k"][i, s]),
                          event=bool(cl["cap_event"][i, s]), tau=float(cl["cap_tau"][i, s]))
                     for s in range(cl["cap_x"].shape[1])])
     return out
@@ -530,7 +547,7 @@ def decay_rates(runner: Runner, items: list, side: str = "left", scale: float = 
         pts = [(ch.q, ch.qd, ch.c)] + [ch.point(scale * e * d / np.linalg.norm(d)) for d in dirs]
         starts += [(q, qd) for q, qd, _ in pts]
         params += [runner.params(command, stance_right=side == "right", v_last=c[:2], v_mean=c[2:4], v_int=c[4:],
-                                 n_start=SECTION_STEPS, n_cap=1) for _, _, c in pts]
+                                 n_start=SECTION_STEPS, n_cap=1, memory=section.get("m")) for _, _, c in pts]
         cmds += [command] * len(pts)
         charts.append((ch, e))
     cols, ex = runner.run((runner.n_caps + 1) * STEP_TIME, starts, params, cmds, width)
