@@ -510,8 +510,9 @@ def trusted(s: dict) -> bool:
 
 def sections_of(cl: dict) -> list:
     """The recorded section states of each gait of a closed_loop result: per gait a list of dicts q (23,),
-    qd (22,), c (6,) (v_bar_{k-1}, v_mean, v_int), m (MEMORY,) the adaptation states, k (control step), event (the impact before it came from
-    the guard), tau (its guard crossing's time minus its control step) (left stance first)."""
+    qd (22,), c (6,) (v_bar_{k-1}, v_mean, v_int), m (MEMORY,) the adaptation states, k (control step), event
+    (the impact before it came from the guard), tau (its guard crossing's time minus its control step) (left
+    stance first)."""
     out = []
     for i in range(len(cl["cells"])):
         out.append([dict(q=cl["cap_x"][i, s, :23].astype(float), qd=cl["cap_x"][i, s, 23:].astype(float),
@@ -554,12 +555,12 @@ def decay_rates(runner: Runner, items: list, side: str = "left", scale: float = 
     idx = list(range(1, runner.n_caps, 2))  # sections of the start's stance, one per stride
     out = []
     for g, (ch, e) in enumerate(charts):
-        rows = range(g * (n_dirs + 1), (g + 1) * (n_dirs + 1))
-        x, c = ex["cap_x"][list(rows)], ex["cap_c"][list(rows)]
+        rows = list(range(g * (n_dirs + 1), (g + 1) * (n_dirs + 1)))
+        x, c = ex["cap_x"][rows], ex["cap_c"][rows]
         base = [ch.coords(x[0, s][:23], x[0, s][23:], c[0, s])[0] for s in idx]
         dev = np.array([[np.linalg.norm((ch.coords(x[r, s][:23], x[r, s][23:], c[r, s])[0] - base[j]) / e)
                          for j, s in enumerate(idx)] for r in range(1, n_dirs + 1)])
-        ok = bool(cols["survived"][list(rows)].all() and (ex["cap_k"][list(rows)][:, idx] >= 0).all())
+        ok = bool(cols["survived"][rows].all() and (ex["cap_k"][rows][:, idx] >= 0).all())
         with np.errstate(divide="ignore", invalid="ignore"):
             rate = float(np.exp(np.mean(np.log(dev[:, 1:] / dev[:, :-1])))) if ok else float("nan")
         out.append({"dev": dev, "rate": rate, "ok": ok})
