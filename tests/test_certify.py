@@ -551,7 +551,7 @@ def test_stride_map_of_a_walking_gait_is_stable(tmp_path):
     certify(p, only=("closed_loop", "stability"), seconds=4.0, chunk=256)
     arrays, meta = load_library_arrays(p)
     # per step: unforced restart, nominal + 2 x 36 forced at M, 2 forced at M -/+ 1, 2 x 36 unforced (crossing times)
-    assert meta["certificates"]["stability"]["rollouts"] == 2 * (1 + 1 + 2 * 36 + 2 + 2 * 36)
+    assert meta["certificates"]["stability"]["runs"][-1]["stability_rollouts"] == 2 * (1 + 1 + 2 * 36 + 2 + 2 * 36)
     assert np.isfinite(arrays["cert_spectral_radius_fixed_timing"][0, 0]) and np.isfinite(arrays["cert_spectral_radius_plain"][0, 0])
     assert arrays["cert_restart_residual"][0, 0] < RESTART_MAX and arrays["cert_poincare_leak"][0, 0] < 0.25
     rho = arrays["cert_spectral_radius"][0, 0]
