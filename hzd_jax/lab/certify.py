@@ -870,29 +870,29 @@ def _closed_loop_counts(cert: dict) -> dict:
             "worst_velocity_error": _nanmax(np.where(done, ve, np.nan))}
 
 
-def _stability_counts(cert: dict, shape, vx, vy) -> dict:
-    """The stability record's counts over every gait of the file that has the certificate."""
-    rho = np.asarray(cert["cert_spectral_radius"], float)
-    valid = np.asarray(cert["cert_stability_valid"], float)
-    done = np.isfinite(valid)
-    r = np.where(done, rho, np.nan)
+def _over_file(cert: dict, value: str, valid: str, shape, vx, vy) -> tuple:
+    """(done, values, valid) over every gait of the file that has a stage's certificate (`valid` finite), the
+    values NaN elsewhere, and the [vx, vy] of the largest value (None without one)."""
+    r, v = np.asarray(cert[value], float), np.asarray(cert[valid], float)
+    done = np.isfinite(v)
+    r = np.where(done, r, np.nan)
     worst = None
     if np.isfinite(r).any():
         i, j = np.unravel_index(int(np.nanargmax(r)), shape)
         worst = [float(vx[i]), float(vy[j])]
+    return done, r, v, worst
+
+
+def _stability_counts(cert: dict, shape, vx, vy) -> dict:
+    """The stability record's counts over every gait of the file that has the certificate."""
+    done, r, valid, worst = _over_file(cert, "cert_spectral_radius", "cert_stability_valid", shape, vx, vy)
     return {"count": int(done.sum()), "stable": int(np.sum(r < 1)), "max_spectral_radius": _nanmax(r),
             "valid": int(np.sum(valid == 1)), "stable_valid": int(np.sum((r < 1) & (valid == 1))), "worst": worst}
 
 
 def _decay_counts(cert: dict, shape, vx, vy) -> dict:
     """The decay record's counts over every gait of the file that has the certificate."""
-    rate, valid = np.asarray(cert["cert_decay_rate"], float), np.asarray(cert["cert_decay_valid"], float)
-    done = np.isfinite(valid)
-    r = np.where(done, rate, np.nan)
-    worst = None
-    if np.isfinite(r).any():
-        i, j = np.unravel_index(int(np.nanargmax(r)), shape)
-        worst = [float(vx[i]), float(vy[j])]
+    done, r, valid, worst = _over_file(cert, "cert_decay_rate", "cert_decay_valid", shape, vx, vy)
     return {"count": int(done.sum()), "valid": int(np.sum(valid == 1)), "decaying": int(np.sum(r < 1)),
             "max_decay_rate": _nanmax(r), "worst": worst}
 
