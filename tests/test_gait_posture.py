@@ -4,6 +4,8 @@ solved in, and they bind."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -32,6 +34,13 @@ def test_crouched_config_reaches_problem_options():
     hash(po)  # YAML lists became tuples: the options key the solver cache
     # IPOPT options do not touch the problem
     assert optimize.problem_options({"ipopt.max_iter": 5, "expand": True}) == ProblemOptions()
+
+
+def test_bent_config_only_shortens_the_stance_leg():
+    """configs/gait_library_bent.yaml (the second library of issue 25): the stance leg bound, nothing else."""
+    po = optimize.problem_options(load_config(_root() / "configs/gait_library_bent.yaml").solver_options)
+    assert po.stance_leg_length == (0.80, 0.86)
+    assert dataclasses.replace(po, stance_leg_length=None) == ProblemOptions()
 
 
 def test_misspelt_solver_option_is_refused():
