@@ -21,6 +21,14 @@ def distribution(values) -> dict:
             "p90": float(np.percentile(v, 90)), "max": float(v.max())}
 
 
+def certified(values, valid, solved=None) -> tuple:
+    """(done, values, valid) of a stage's certificate arrays: done where `valid` is finite (and the gait solved,
+    given `solved`), the values NaN elsewhere."""
+    r, v = np.asarray(values, float), np.asarray(valid, float)
+    done = np.isfinite(v) if solved is None else np.asarray(solved, bool) & np.isfinite(v)
+    return done, np.where(done, r, np.nan), v
+
+
 def library_file_summary(path: str | Path, model_hash: str | None = None) -> dict:
     """Summary dict of a library file (keys: library, vx, vy, count, solved, failed, iterations,
     seconds, objective, max_constraint_violation, attempts, model_hash, code_version, cost_weights,
@@ -101,12 +109,10 @@ def certificate_summary(arrays: dict, meta: dict) -> tuple[dict, dict, list]:
                 stable_valid_fixed_timing=int((fixed[ok] < 1).sum()),
                 max_valid_fixed_timing=float(np.nanmax(fixed[ok])) if np.isfinite(fixed[ok]).any() else None)
     if "cert_decay_rate" in arrays:
-        rate = np.asarray(arrays["cert_decay_rate"], float)
-        valid = np.asarray(arrays["cert_decay_valid"], float)
-        done = solved & np.isfinite(valid)
-        cert["decay"] = {"checked": int(done.sum()), "decaying": int((rate[done] < 1).sum()),
+        done, rate, valid = certified(arrays["cert_decay_rate"], arrays["cert_decay_valid"], solved)
+        cert["decay"] = {"checked": int(done.sum()), "decaying": int(np.sum(rate < 1)),
                          "valid": int((valid[done] == 1).sum()),
-                         "max_decay_rate": float(np.nanmax(rate[done])) if np.isfinite(rate[done]).any() else None,
+                         "max_decay_rate": float(np.nanmax(rate)) if np.isfinite(rate).any() else None,
                          "controller": _controller_label((cm.get("decay") or {}).get("controller"))}
     if cm.get("off_grid"):
         cert["off_grid"] = {k: cm["off_grid"].get(k) for k in ("commands", "seconds", "walked", "fraction",

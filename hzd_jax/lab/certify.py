@@ -47,7 +47,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..gaitlib.summary import certified
 from ..interface import CONTROL_DT, STEP_TIME, ControlInfo
+from ..model import spec
 from ..sim.metrics import SETTLE_TIME
 
 #: Velocity error a walking gait must stay within (the issue's target) [m/s].
@@ -67,8 +69,8 @@ SECTION_STEPS = 120
 #: the Jacobian was noise: MuJoCo C spectral radius 0.99 against MJX 1.08, top eigenvector not reproduced).
 EPS = 1e-2
 #: The controller's adaptation states recorded at a section and restored on a restart (not perturbed: outside
-#: the reduced coordinates): ff_scale (1) and out_int (9); FRESH_MEMORY is a fresh controller's.
-MEMORY = 10
+#: the reduced coordinates): ff_scale (1) and out_int (one per output); FRESH_MEMORY is a fresh controller's.
+MEMORY = 1 + spec.N_OUTPUTS
 FRESH_MEMORY = np.r_[1.0, np.zeros(MEMORY - 1)]
 #: Validity of a stride-map certificate (cert_stability_valid): the leak of the perturbed images out of the
 #: reduced coordinates, the unforced restart residual and the fixed-point residual (reduced coordinates).
@@ -81,6 +83,7 @@ FIXED_POINT_MAX = 0.1
 DECAY_SCALE = 0.05
 DECAY_DIRS = 6
 DECAY_STRIDES = 6
+DECAY_SEED = 0
 
 
 class CertifyError(ValueError):
@@ -260,10 +263,10 @@ class Runner:
         from .config import controller_schema
         from .controller import apply_overrides, preset_and_file
 
-        spec = make_walking_spec(self.m, self.library, model_hash=assets.file_hash())
-        params = apply_overrides(spec.params, controller_schema("walking"),
+        ws = make_walking_spec(self.m, self.library, model_hash=assets.file_hash())
+        params = apply_overrides(ws.params, controller_schema("walking"),
                                  *preset_and_file(self.preset, self.params_file, "--preset"))
-        self.spec = dataclasses.replace(spec, params=params)
+        self.spec = dataclasses.replace(ws, params=params)
         self.ctl = SectionController(self.spec.controller, self.n_caps)
         self.ids = eng.scene_ids(self.m)
         self.mass = float(self.m.body_mass[self.ids.robot_bodies].sum())
@@ -529,7 +532,7 @@ def perturbation_decay(runner: Runner, section: dict, command, side: str = "left
 
 
 def decay_rates(runner: Runner, items: list, side: str = "left", scale: float = DECAY_SCALE, n_dirs: int = DECAY_DIRS,
-                seed: int = 0, width: int | None = None) -> list[dict]:
+                seed: int = DECAY_SEED, width: int | None = None) -> list[dict]:
     """The nonlinear oracle of orbital stability, per (section, command) of `items`, all in one batched call: the
     closed loop restarted (unforced) from the section state and from n_dirs random perturbations of it (size
     `scale` in reduced coordinates, each coordinate scaled by poincare.default_eps), the section states of
@@ -579,7 +582,6 @@ def coefficient_residual(m, arrays: dict, i: int, j: int) -> float:
 
     from ..gait.check import _sole_jacobian
     from ..gaitlib import bezier
-    from ..model import spec
     from ..model.mjutil import tendon_jacobian
 
     d = mujoco.MjData(m)
@@ -828,7 +830,7 @@ def certify(library, out=None, only=STAGES, gaits: int | None = None, seconds: f
     if "decay" in only:
         rec = {"controller": runner.controller, "orbit_seconds": seconds,
                "section": f"{SECTION_STEPS} control steps after the controller's impact (left stance)",
-               "scale": DECAY_SCALE, "directions": DECAY_DIRS, "strides": DECAY_STRIDES, "seed": 0}
+               "scale": DECAY_SCALE, "directions": DECAY_DIRS, "strides": DECAY_STRIDES, "seed": DECAY_SEED}
         adopt("decay", rec)
         put("cert_decay_valid", [0.0] * len(fell), at=fell)
         put("cert_decay_rate", [np.nan] * len(fell), at=fell)
@@ -873,9 +875,7 @@ def _closed_loop_counts(cert: dict) -> dict:
 def _over_file(cert: dict, value: str, valid: str, shape, vx, vy) -> tuple:
     """(done, values, valid) over every gait of the file that has a stage's certificate (`valid` finite), the
     values NaN elsewhere, and the [vx, vy] of the largest value (None without one)."""
-    r, v = np.asarray(cert[value], float), np.asarray(cert[valid], float)
-    done = np.isfinite(v)
-    r = np.where(done, r, np.nan)
+    done, r, v = certified(cert[value], cert[valid])
     worst = None
     if np.isfinite(r).any():
         i, j = np.unravel_index(int(np.nanargmax(r)), shape)
