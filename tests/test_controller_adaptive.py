@@ -58,6 +58,24 @@ def test_options_off_ignore_their_state(step_setup):
     assert float(new0.ff_scale) == 1.0 and not np.any(np.asarray(new0.out_int))
 
 
+def test_gait_select_limit_is_the_clipped_step_velocity(step_setup):
+    """gait_select_limit L: the controller selects the gait (and refers v~ and the foot placement) at v_bar_{k-1}
+    clipped to v^d +- L. Oracle: a state whose v_bar_{k-1} is 1 m/s off the command, with L, gives bit for bit the
+    motor command of the state whose v_bar_{k-1} already is the clipped value, without L; L 0 (off) is v_bar_{k-1}."""
+    ctl, lib, step, params, state, obs = step_setup
+    vd = np.asarray(params.command)
+    far = state.replace(v_last=jnp.asarray(vd + np.array([1.0, -0.5]), jnp.float32))
+    near = state.replace(v_last=jnp.asarray(vd + np.array([0.3, -0.2]), jnp.float32))
+    lim = params.replace(gait_select_limit=jnp.asarray([0.3, 0.2], jnp.float32))
+    ctrl_far, new_far, info_far = step(lim, far, obs)
+    ctrl_near, _, info_near = step(params, near, obs)
+    np.testing.assert_array_equal(np.asarray(ctrl_far), np.asarray(ctrl_near))
+    np.testing.assert_array_equal(np.asarray(info_far.delta), np.asarray(info_near.delta))
+    np.testing.assert_array_equal(np.asarray(new_far.v_last), np.asarray(far.v_last))  # the memory keeps the raw average
+    ctrl_off, _, _ = step(params, far, obs)
+    assert np.abs(np.asarray(ctrl_off) - np.asarray(ctrl_near)).max() > 1e-3  # off: the far gait is used
+
+
 def test_theta_scales_the_feedforward(step_setup):
     """With the estimate on, u_ff is theta times the nominal model's, and theta = 1 gives the paper's step."""
     ctl, lib, step, params, state, obs = step_setup
@@ -70,6 +88,48 @@ def test_theta_scales_the_feedforward(step_setup):
     # one update: theta moves by dt (gain r - leak (theta - 1)) within its bounds
     assert float(info2.ff_scale) == pytest.approx(1.2)
     assert abs(float(new2.ff_scale) - 1.2) <= ctl.control_dt * 2.0 * 1.0 + 1e-6
+
+
+def test_theta_scales_the_pd_torque_with_ff_adapt_pd(step_setup):
+    """ff_adapt_pd w: the motor command before saturation is theta u_ff + (1 + w (theta - 1)) u_pd, so with w 1 it is
+    theta x the command at theta 1, and with w 0.5 the mean of the commands at w 0 and w 1 (linear in w)."""
+    ctl, lib, step, params, state, obs = step_setup
+    on = params.replace(ff_adapt_gain=jnp.asarray(2.0, jnp.float32))
+    _, _, at1 = step(on, state, obs)
+    heavy = state.replace(ff_scale=jnp.asarray(1.3, jnp.float32))
+    u = {w: np.asarray(step(on.replace(ff_adapt_pd=jnp.asarray(w, jnp.float32)), heavy, obs)[2].u) for w in (0.0, 0.5, 1.0)}
+    np.testing.assert_allclose(u[1.0], 1.3 * np.asarray(at1.u), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(u[0.5], 0.5 * (u[0.0] + u[1.0]), rtol=1e-5, atol=1e-5)
+    assert np.abs(u[1.0] - u[0.0]).max() > 1e-2  # the PD share is not negligible here
+    # the estimate off (ff_adapt_gain 0): w changes nothing, bit for bit
+    off = [np.asarray(step(params.replace(ff_adapt_pd=jnp.asarray(w, jnp.float32)), heavy, obs)[0]) for w in (0.0, 1.0)]
+    np.testing.assert_array_equal(off[0], off[1])
+
+
+def test_fast_heel_cap_follows_the_step_rate(walking):
+    """foot_moment_cap_heel_fast c_f: at the fastest phase (a backward error far past the dead band) the toe-up stance
+    foot bound is c_f (l/2) lambda_z instead of c_h (l/2) lambda_z, so the capped command scales by c_f / c_h; without
+    an error the phase runs at rate 1 and c_f changes nothing, bit for bit."""
+    ctl, lib = walking.controller.walking, walking.controller.library
+    q, v = walking.initial_state(np.zeros(2))
+    step = jax.jit(lambda p, s, o: ctl.step(p, s, o, lib))
+    params = walking.params.replace(command=jnp.zeros(2, jnp.float32), step_rate_gain=jnp.asarray(1.5, jnp.float32),
+                                    step_rate_max=jnp.asarray(2.5, jnp.float32),
+                                    foot_moment_cap_heel=jnp.asarray(0.4, jnp.float32))
+    for vx, fast in ((-1.5, True), (None, False)):
+        vel = np.array(v, np.float32)
+        if vx is not None:
+            vel[0] = vx  # the pelvis 1.5 m/s backward: rate 1 + 1.5 (1.4 - 0.1) > 2.5, the fastest phase
+        obs = Obs(jnp.asarray(q, jnp.float32), jnp.asarray(vel), jnp.asarray(0.1, jnp.float32), jnp.zeros(2, jnp.float32))
+        state = ctl.init(params, obs.replace(time=jnp.zeros((), jnp.float32)), v_last=jnp.zeros(2))
+        c0, _, info = step(params, state, obs)
+        c1, _, _ = step(params.replace(foot_moment_cap_heel_fast=jnp.asarray(0.25, jnp.float32)), state, obs)
+        foot = ctl.foot_right if bool(info.stance_right) else ctl.foot_left
+        if fast:
+            assert float(info.u[foot]) > float(c0[foot]) > 0.0  # the toe-up bound binds
+            assert float(c1[foot]) == pytest.approx(0.25 / 0.4 * float(c0[foot]), rel=1e-5)
+        else:
+            np.testing.assert_array_equal(np.asarray(c1), np.asarray(c0))
 
 
 def test_reference_shifts_the_learning_signal(step_setup):
@@ -287,3 +347,58 @@ def test_robust_push_walks_the_grids_fast_edge_in_mujoco():
     assert not paper["survived"] and paper["seconds_walked"] < 15.0, paper["seconds_walked"]
     s, _, _ = walk(1.2, 0.0, 20.0, engine="mujoco", preset="robust_push")
     assert s["survived"] and s["velocity_error"] <= 0.05, (s["survived"], s["velocity_error"])
+
+
+def _robust_push_runs(walking, m, cmd, seconds, variants, gain_scale=(1.0, 1.0), **push):
+    """MuJoCo C runs of `robust_push` plus each variant's overrides on plant m from the gait's own state at cmd:
+    {name: (alive, fail time)}."""
+    from hzd_jax.control.controller import PRESETS
+    from hzd_jax.lab.config import controller_schema
+    from hzd_jax.lab.controller import apply_overrides
+    from hzd_jax.sim import engine as eng
+
+    ids = eng.scene_ids(m)
+    q0, qd0 = walking.initial_state(cmd)
+    setup = eng.make_setup(m, ids, seconds, 1.0)
+    result = {}
+    for name, extra in variants.items():
+        params = apply_overrides(walking.params, controller_schema("walking"), {**PRESETS["robust_push"], **extra}, name)
+        params = params.replace(kp=params.kp * gain_scale[0], kd=params.kd * gain_scale[1])
+        robot = eng.robot_inputs(params, cmd, float(m.body_mass[ids.robot_bodies].sum()), **push)
+        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+        result[name] = (bool(met.alive), float(met.fail_time))
+    return result
+
+
+@pytest.mark.slow
+def test_pd_scaled_by_the_estimate_walks_a_heavy_plant_on_weak_motors(walking, mj_model):
+    """MuJoCo C, flat ground, vx 0.6, 7 s: mass x 1.15 on motors x 0.82 (1.40 x the model's torque) with the output
+    gains at 0.75 / 0.79 of `robust_push`'s (a draw of walk_robustness.yaml). With only the feedforward scaled a lateral
+    step-to-step mode grows and the stance knee collapses on its torque limit (measured: `joint_limit` at 4.1 s);
+    with the PD torque scaled by the estimate too (ff_adapt_pd 1) it walks."""
+    import mujoco
+
+    from hzd_jax.sim import engine as eng
+
+    m = mj_model.__copy__()
+    ids = eng.scene_ids(m)
+    m.body_mass[ids.robot_bodies] *= 1.15
+    m.body_inertia[ids.robot_bodies] *= 1.15
+    m.actuator_gear[:, 0] *= 0.82
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    result = _robust_push_runs(walking, m, np.array([0.6, 0.0]), 7.0,
+                               {"robust_push": {}, "pd": {"controller.ff_adapt_pd": 1.0}}, gain_scale=(0.75, 0.79))
+    assert not result["robust_push"][0] and 3.0 < result["robust_push"][1] < 5.0, result
+    assert result["pd"][0], result
+
+
+@pytest.mark.slow
+def test_gait_select_limit_survives_a_forward_push_at_speed(walking, mj_model):
+    """MuJoCo C, flat ground, vx 0.6: 200 N for 0.1 s forward (0 deg) at phase 0.5 after 3 s. `robust_push` selects
+    the next-but-one gait from the pushed step's average (1.23 m/s), slows under it and falls (measured:
+    `joint_limit` at 3.985 s); with the selection held within 0.3 m/s of the command it walks on to 6 s."""
+    result = _robust_push_runs(walking, mj_model, np.array([0.6, 0.0]), 6.0,
+                               {"robust_push": {}, "limit": {"controller.gait_select_limit[x]": 0.3}},
+                               push_force=(200.0, 0.0, 0.0), push_time=3.0, push_phase=0.5, push_duration=0.1)
+    assert not result["robust_push"][0] and 3.0 < result["robust_push"][1] < 4.5, result
+    assert result["limit"][0], result

@@ -16,7 +16,8 @@ SMOKE = REPO / "configs" / "smoke_stand.yaml"
 #: The sweep configs shipped in configs/ (other files there belong to other tools).
 SWEEP_CONFIGS = ("smoke_stand.yaml", "stand_robustness.yaml", "smoke_walk.yaml", "walk_robustness.yaml", "walk_mass.yaml", "walk_robustness_cpu.yaml",
                  "walk_envelope.yaml", "walk_envelope_kp15.yaml", "walk_envelope_kd2.yaml",
-                 "walk_envelope_kp15_kd2.yaml", "walk_push.yaml", "walk_push_cpu.yaml")
+                 "walk_envelope_kp15_kd2.yaml", "walk_push.yaml", "walk_push_cpu.yaml",
+                 "walk_robustness_heavy_cpu.yaml")
 
 
 def _write(tmp_path, text: str, name: str = "c.yaml") -> Path:

@@ -78,7 +78,7 @@ def test_config_section_overrides_the_controllers_params(mj_model, tmp_path):
     pfile.write_text(json_.dumps({"params": {"controller.kd[nose]": 1.0}}))
     with pytest.raises(ConfigError, match=r"unknown element 'nose'"):
         walking_params(c, nominal)
-    with pytest.raises(ConfigError, match=r"unknown preset 'fast'; expected one of \['paper', 'robust', 'robust_cpu', 'robust_push'\]"):
+    with pytest.raises(ConfigError, match=r"unknown preset 'fast'; expected one of \['paper', 'robust', 'robust_cpu', 'robust_mismatch', 'robust_push'\]"):
         walking_params(config.WalkingControllerConfig(preset="fast"), nominal)
     # a preset and a file whose preset_of is the same preset: its whole-field scales apply once
     robust = walking_params(config.WalkingControllerConfig(preset="robust"), nominal)

@@ -47,6 +47,10 @@ One control step:
     linearly from 0 at |v^d_x| <= v_lo to its value at |v^d_x| >= v_hi (the filtered command's forward speed): the
     paper's regulator alone at low speed, where it rejects pushes better, the blend at the grid's fast edge, where
     the paper's regulator lets a lateral step-to-step mode grow (docs/results.md, "Walking the grid's fast edge").
+    Gait selection limit (ours; Params.gait_select_limit L, 0 = off): v_bar_{k-1} is clipped to v^d +- L before it
+    selects the gait (and before v~ and Delta use it). After a 20 N s push the pushed step averages 0.6 m/s above the
+    command; without the limit the next gait is that fast one, the robot slows under it within the step, and the
+    step after starts with a leg pitch error of 0.2-0.3 rad (measured, MuJoCo C, vx 0.6, 200 N from 0 deg).
  4. Outputs: y = y^a(q) - y^d(tau), dy = Jy qd - dy^d/dtau / T.
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
@@ -78,6 +82,8 @@ One control step:
     bound is symmetric about the ankle, but the ankle sits 0.05 m ahead of the heel and 0.09 m behind the toe:
     0.7 (l/2) = 0.049 m is 98 % of the heel's lever and 54 % of the toe's, and after a push from behind the
     capped torque spins the new stance foot about its heel (docs/results.md, "Pushes from behind").
+    With Params.foot_moment_cap_heel_fast c_f (0 = off) the heel-side bound moves from c_h toward c_f as the step
+    rate rises (a backward error), so that it is soft only while a push drives the robot backward.
  8. Options against model mismatch (ours, not the paper's; off by default, so the paper preset is unchanged):
     * Torque-scale estimate theta (ff_adapt_gain > 0): u_ff <- theta u_ff, and the stance foot cap of 7 also
       scaled by theta (lambda_z is the nominal model's). Derivation: a plant whose rigid-body torques are s x the
@@ -90,6 +96,10 @@ One control step:
       The projection uses the stance leg's hip pitch and knee (joint side), which carry the weight: the stance
       hip roll's feedforward also moves with the lateral state and would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
       the PD torque, averaged over 1 / ff_adapt_gain seconds.
+      With ff_adapt_pd w > 0 the PD torque is scaled by 1 + w (theta - 1) too: a plant that needs theta* x the model's
+      torque also needs theta* x the PD torque for the same output dynamics, so the gains keep their meaning
+      (w 1). The fixed point is unchanged: the plant gets k theta (u_ff + u_pd) = s u_ff, so u_pd = 0 at theta = s / k,
+      and r, taken on the unscaled PD torque, keeps its sign.
     * Output integral (out_ki > 0): e = K_p y + K_d dy + clip(out_ki I, +-out_int_limit), I <- (1 - dt
       out_int_leak) I + dt y, |out_ki I| <= out_int_limit (clamp), held while a motor of the PD (all but the stance
       foot) saturates, and mirrored at an impact (mirror.OUTPUT_SIGN), since the outputs' roles swap legs.
@@ -175,7 +185,8 @@ def _pytree(cls):
 #: Element names of Params' vector fields (sweep axes such as `controller.kp[pelvis_roll]`).
 ELEMENT_NAMES = {"kp": spec.OUTPUT_NAMES, "kd": spec.OUTPUT_NAMES, "torque_limit": spec.ACTUATOR_NAMES,
                  **{f: ("x", "y") for f in ("fp_kp", "fp_kd", "fp_ki", "fp_int_limit", "fp_limit", "acc_kp", "acc_kv",
-                                            "acc_ki", "command_rate", "command_ff", "step_rate_weight")}}
+                                            "acc_ki", "command_rate", "command_ff", "step_rate_weight",
+                                            "gait_select_limit")}}
 ELEMENT_NAMES.update({"out_ki": spec.OUTPUT_NAMES, **{f: ("x", "y") for f in ("fp_model", "fp_model_gain")},
                       "fp_model_speed": ("lo", "hi")})
 
@@ -221,6 +232,8 @@ class Params:
     ff_adapt_leak: () pull of theta back to 1 [1/s]; ff_adapt_min, ff_adapt_max: () bounds of theta [-]
     ff_adapt_ref: () the projection r that theta holds (it learns from r - ff_adapt_ref): the nominal plant's own
         steady PD share at theta 1 (negative: the springy stance leg), so that theta reads 1 there [-]; 0: off
+    ff_adapt_pd: () w in [0, 1]: the PD torque is scaled by 1 + w (theta - 1) too, so that the output gains keep
+        their value on a plant that needs theta x the model's torque; 0 (default): only the feedforward is scaled
     out_ki: (9,) integral gains on the outputs y [N m per output unit s] (joint side, like kp); all 0: off
     out_int_leak: () leak of the output integral [1/s]; out_int_limit: () bound on |out_ki I| per output [N m]
     fp_model: (2,) w in [0, 1] per axis: foot-placement offset Delta = (1 - w) Delta_paper + w Delta_LIP
@@ -242,6 +255,10 @@ class Params:
         default (1, 1): the 2-norm; (1, 0): sagittal only
     step_rate_backward: () b in [0, 1]: a forward sagittal error (v~_x > v^d_x) counts (1 - b) times, a
         backward one fully; 0 (default): both fully; 1: only a backward error ends the step early
+    gait_select_limit: (2,) L (x, y) [m/s]: the step velocity that selects the gait (and that v~ and the foot
+        placement refer to) is v_bar_{k-1} clipped to v^d +- L; 0 (default): off, v_bar_{k-1} as in the paper
+    foot_moment_cap_heel_fast: () c_f in [0, 1]: with the step rate on, the heel-side cap is c_h + (c_f - c_h)
+        (r - 1) / (step_rate_max - 1), r the phase rate (c_f at the fastest phase); 0 (default): off, c_h always
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -270,6 +287,7 @@ class Params:
     ff_adapt_min: jax.Array = dataclasses.field(metadata={"range": (0.1, 1), "unit": "-"})
     ff_adapt_max: jax.Array = dataclasses.field(metadata={"range": (1, 10), "unit": "-"})
     ff_adapt_ref: jax.Array = dataclasses.field(metadata={"range": (-1, 1), "unit": "-"})
+    ff_adapt_pd: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
     out_ki: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit s"})
     out_int_leak: jax.Array = dataclasses.field(metadata={"range": (0, 100), "unit": "1/s"})
     out_int_limit: jax.Array = dataclasses.field(metadata={"range": (0, 1000), "unit": "N m"})
@@ -284,6 +302,8 @@ class Params:
     step_rate_max: jax.Array = dataclasses.field(metadata={"range": (1, 3), "unit": "-"})
     step_rate_weight: jax.Array = dataclasses.field(metadata={"range": (0, 10), "unit": "-"})
     step_rate_backward: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
+    gait_select_limit: jax.Array = dataclasses.field(metadata={"range": (0, 2), "unit": "m/s"})
+    foot_moment_cap_heel_fast: jax.Array = dataclasses.field(metadata={"range": (0, 1), "unit": "-"})
 
     @classmethod
     def default(cls, nominal: NominalModel, command=(0.0, 0.0), dtype=jnp.float32) -> "Params":
@@ -296,13 +316,14 @@ class Params:
                    stance_foot_pd=a(0.0), pd_coupling=a(PD_COUPLING), foot_moment_cap=a(FOOT_MOMENT_CAP),
                    command_rate=a(COMMAND_RATE), command_ff=a(COMMAND_FF),
                    ff_adapt_gain=a(0.0), ff_adapt_leak=a(0.0), ff_adapt_min=a(0.7), ff_adapt_max=a(1.4),
-                   ff_adapt_ref=a(0.0),
+                   ff_adapt_ref=a(0.0), ff_adapt_pd=a(0.0),
                    out_ki=a(np.zeros(spec.N_OUTPUTS)), out_int_leak=a(0.0), out_int_limit=a(0.0),
                    fp_model=a(FP_MODEL), fp_model_gain=a(FP_MODEL_GAIN), fp_model_height=a(0.0),
                    fp_model_speed=a(FP_MODEL_SPEED),
                    fp_inward_limit=a(FP_INWARD_LIMIT), foot_moment_cap_heel=a(0.0),
                    step_rate_gain=a(0.0), step_rate_dead=a(0.1), step_rate_max=a(2.0),
-                   step_rate_weight=a((1.0, 1.0)), step_rate_backward=a(0.0))
+                   step_rate_weight=a((1.0, 1.0)), step_rate_backward=a(0.0),
+                   gait_select_limit=a((0.0, 0.0)), foot_moment_cap_heel_fast=a(0.0))
 
 
 #: Named parameter sets: preset -> {Params field: value} applied over Params.default. 'paper': the
@@ -323,6 +344,10 @@ PRESETS["robust_push"] = {**PRESETS["robust"], "controller.foot_moment_cap_heel"
                           "controller.step_rate_max": 2.5, "controller.step_rate_weight[y]": 0.0,
                           "controller.step_rate_backward": 1.0, "controller.fp_model[y]": 0.5,
                           "controller.fp_model_speed[lo]": 1.0, "controller.fp_model_speed[hi]": 1.2}
+# robust_push plus the options against heavy and weak plants: the PD torque scaled by the torque-scale estimate too,
+# the sagittal gait selection held within 0.3 m/s of the command after a push, and K_d x 1.3
+PRESETS["robust_mismatch"] = {**PRESETS["robust_push"], "controller.ff_adapt_pd": 1.0,
+                              "controller.gait_select_limit[x]": 0.3, "controller.kd_scale": 3.5758}
 #: Where each tuned preset comes from: the command, config and code version that produced it.
 PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_cpu": {"command": "hzd tune configs/tune_robust_cpu.yaml --out runs/tune_robust_cpu && "
@@ -345,6 +370,15 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                     "code_version": "d830042 (options), b03610c (robust), 2be4462 (gain, max), f534bb9 (fp_model_speed), "
                                     "b4cc942 (the ramp 1.0-1.2)", "iteration": "-",
                     "results": "docs/results.md#walking-the-grids-fast-edge"},
+    "robust_mismatch": {"command": "robust_push's values plus controller.ff_adapt_pd 1.0 (configs/walk_robustness_heavy_cpu.yaml: "
+                                   "30 -> 45/48, none lost), controller.gait_select_limit[x] 0.3 (configs/walk_push_cpu.yaml: "
+                                   "85 -> 87/96 alone) and controller.kd_scale 2.7506 -> 3.5758 (x 1.3: with both options "
+                                   "walk_robustness.yaml kept 96 % of its draws with K_d x 1.15-1.3 and 73 % with x 0.7-0.85; "
+                                   "push cut 84 -> 90/96)",
+                        "config": "configs/walk_robustness_heavy_cpu.yaml, configs/walk_push_cpu.yaml (hzd compare against "
+                                  "robust_push)",
+                        "code_version": "this change (options and preset)", "iteration": "-",
+                        "results": "docs/results.md#heavy-plants-the-pd-scaled-by-the-estimate"},
 }
 
 
@@ -500,27 +534,29 @@ class WalkingController:
         tau = (t - t_impact) / T
         kin = select(stance_right, kr, kl)
 
-        # ---- 2. gait and velocities (stance-sole yaw frame)
-        gait, clamped = lib.interpolate(v_last[0], v_last[1])
+        # ---- 2. command filter (slew-rate limit; command_rate 0: off), gait and velocities (stance-sole yaw frame)
+        # (the filter starts at the first step's command: n_samples is 0 only before the first step)
+        rate = params.command_rate * self.control_dt
+        vd_prev = jnp.where(state.n_samples == 0.0, params.command, state.command)
+        vd_lim = vd_prev + jnp.clip(params.command - vd_prev, -rate, rate)
+        vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
+        # the step velocity that selects the gait, within gait_select_limit of v^d (0: off, v_last bit for bit)
+        sel_lim = params.gait_select_limit
+        v_sel = jnp.where(sel_lim > 0.0, jnp.clip(v_last, vd - sel_lim, vd + sel_lim), v_last)
+        gait, clamped = lib.interpolate(v_sel[0], v_sel[1])
         Rz = _rot2(kin.sole_st_yaw)
         p_a = Rz.T @ (kin.pelvis[:2] - kin.sole_st[:2])
         v_a = Rz.T @ qvel[:2]
         p_star = gait.curve("p_xy", stance_right, tau)[0]
         v_star = gait.curve("v_xy", stance_right, tau)[0]
-        v_tilde = v_last + (v_a - v_star)
-        # command filter (slew-rate limit; command_rate 0: off)
-        # (starts at the first step's command: n_samples is 0 only before the first step)
-        rate = params.command_rate * self.control_dt
-        vd_prev = jnp.where(state.n_samples == 0.0, params.command, state.command)
-        vd_lim = vd_prev + jnp.clip(params.command - vd_prev, -rate, rate)
-        vd = jnp.where(params.command_rate > 0.0, vd_lim, params.command)
+        v_tilde = v_sel + (v_a - v_star)
 
         # ---- 3-4. foot placement and outputs
         v_int = params.acc_decay * state.v_int + self.control_dt * (v_tilde - vd)
         delta_int = jnp.clip(params.fp_ki * v_int, -params.fp_int_limit, params.fp_int_limit)  # anti-windup
-        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_last) + delta_int
+        delta_paper = params.fp_kp * (v_tilde - vd) + params.fp_kd * (v_tilde - v_sel) + delta_int
         z0 = jnp.where(params.fp_model_height > 0.0, params.fp_model_height, kin.pelvis[2] - kin.sole_st[2])
-        delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_last, T * (1.0 - tau), T, z0,
+        delta_lip = reduced_model_offset(p_a - p_star, v_a - v_star, vd - v_sel, T * (1.0 - tau), T, z0,
                                          params.fp_model_gain)
         lo, hi = params.fp_model_speed[0], params.fp_model_speed[1]
         ramp = jnp.clip((jnp.abs(vd[0]) - lo) / jnp.where(hi > lo, hi - lo, 1.0), 0.0, 1.0)
@@ -562,7 +598,9 @@ class WalkingController:
         e = jnp.where(use_int, e + e_int, e)
         gear = jnp.asarray(nm.gear, dtype)
         tau_pd = self.pd_torque(kin, stance_right, params.stance_foot_pd, e, params.pd_coupling)
-        u = u_ff + tau_pd / gear
+        # theta also scales the PD torque with weight ff_adapt_pd (0: off, the PD torque bit for bit)
+        pd_scale = 1.0 + params.ff_adapt_pd * (theta - 1.0)
+        u = u_ff + jnp.where(adapt & (params.ff_adapt_pd > 0.0), pd_scale * tau_pd, tau_pd) / gear
 
         # ---- 7. saturation (motor limits; stance foot also by the foot-moment limit, eq. 4)
         foot = jnp.where(stance_right, self.foot_right, self.foot_left)
@@ -571,7 +609,14 @@ class WalkingController:
         cap = jnp.where(adapt, theta * cap, cap)  # lam is the nominal model's: theta rescales it to the plant
         lim_foot = jnp.where(params.foot_moment_cap > 0.0, jnp.minimum(lim[foot], cap), lim[foot])
         # heel side (toe-up torque, motor +; foot_moment_cap_heel 0: off, the bounds are -lim, lim bit for bit)
-        cap_heel = params.foot_moment_cap_heel * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / gear[foot]
+        # while a backward error runs the phase fast (step rate r > 1), the heel-side cap moves toward
+        # foot_moment_cap_heel_fast (0: off, foot_moment_cap_heel bit for bit)
+        c_fast = (params.foot_moment_cap_heel_fast > 0.0) & rate_on
+        frac = jnp.clip((phase_rate - 1.0) / jnp.maximum(params.step_rate_max - 1.0, 1e-6), 0.0, 1.0)
+        c_heel = jnp.where(c_fast, params.foot_moment_cap_heel
+                           + frac * (params.foot_moment_cap_heel_fast - params.foot_moment_cap_heel),
+                           params.foot_moment_cap_heel)
+        cap_heel = c_heel * spec.FOOT_LENGTH / 2 * jnp.maximum(lam[2], 0.0) / gear[foot]
         cap_heel = jnp.where(adapt, theta * cap_heel, cap_heel)
         hi_foot = jnp.where(params.foot_moment_cap_heel > 0.0, jnp.minimum(lim[foot], cap_heel), lim_foot)
         lim = lim.at[foot].set(lim_foot)
