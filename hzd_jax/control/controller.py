@@ -377,7 +377,7 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
                                    "push cut 84 -> 90/96)",
                         "config": "configs/walk_robustness_heavy_cpu.yaml, configs/walk_push_cpu.yaml (hzd compare against "
                                   "robust_push)",
-                        "code_version": "this change (options and preset)", "iteration": "-",
+                        "code_version": "89d4f3c (options and preset)", "iteration": "-",
                         "results": "docs/results.md#heavy-plants-the-pd-scaled-by-the-estimate"},
 }
 
