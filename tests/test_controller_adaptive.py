@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hzd_jax.control.controller import Obs
+from hzd_jax.control.controller import Obs, step_rate_error
 from hzd_jax.model import mirror
 
 
@@ -63,10 +63,11 @@ def test_gait_select_limit_is_the_clipped_step_velocity(step_setup):
     clipped to v^d +- L. Oracle: a state whose v_bar_{k-1} is 1 m/s off the command, with L, gives bit for bit the
     motor command of the state whose v_bar_{k-1} already is the clipped value, without L; L 0 (off) is v_bar_{k-1}."""
     ctl, lib, step, params, state, obs = step_setup
-    vd = np.asarray(params.command)
-    far = state.replace(v_last=jnp.asarray(vd + np.array([1.0, -0.5]), jnp.float32))
-    near = state.replace(v_last=jnp.asarray(vd + np.array([0.3, -0.2]), jnp.float32))
-    lim = params.replace(gait_select_limit=jnp.asarray([0.3, 0.2], jnp.float32))
+    vd = params.command  # the filter passes a constant command unchanged
+    L = jnp.asarray([0.3, 0.2], jnp.float32)
+    lim = params.replace(gait_select_limit=L)
+    far = state.replace(v_last=vd + jnp.asarray([1.0, -0.5], jnp.float32))
+    near = state.replace(v_last=jnp.stack([vd[0] + L[0], vd[1] - L[1]]))  # the clipped value, in float32 as in step
     ctrl_far, new_far, info_far = step(lim, far, obs)
     ctrl_near, _, info_near = step(params, near, obs)
     np.testing.assert_array_equal(np.asarray(ctrl_far), np.asarray(ctrl_near))
@@ -74,6 +75,8 @@ def test_gait_select_limit_is_the_clipped_step_velocity(step_setup):
     np.testing.assert_array_equal(np.asarray(new_far.v_last), np.asarray(far.v_last))  # the memory keeps the raw average
     ctrl_off, _, _ = step(params, far, obs)
     assert np.abs(np.asarray(ctrl_off) - np.asarray(ctrl_near)).max() > 1e-3  # off: the far gait is used
+    inside = state.replace(v_last=vd + jnp.asarray([0.1, -0.1], jnp.float32))  # within L: the limit changes nothing
+    np.testing.assert_array_equal(np.asarray(step(lim, inside, obs)[0]), np.asarray(step(params, inside, obs)[0]))
 
 
 def test_theta_scales_the_feedforward(step_setup):
@@ -107,29 +110,40 @@ def test_theta_scales_the_pd_torque_with_ff_adapt_pd(step_setup):
 
 
 def test_fast_heel_cap_follows_the_step_rate(walking):
-    """foot_moment_cap_heel_fast c_f: at the fastest phase (a backward error far past the dead band) the toe-up stance
-    foot bound is c_f (l/2) lambda_z instead of c_h (l/2) lambda_z, so the capped command scales by c_f / c_h; without
-    an error the phase runs at rate 1 and c_f changes nothing, bit for bit."""
+    """foot_moment_cap_heel_fast c_f: the toe-up stance foot bound is c (l/2) lambda_z with c = c_h + (c_f - c_h)
+    (rho - 1) / (rho_max - 1), rho the phase rate, so the capped command scales by c / c_h: c_f at the fastest phase
+    (a backward error far past the dead band), between c_h and c_f at a middle rate (rho recomputed here from v~
+    with step_rate_error); with the error inside the dead band (rho 1), or with c_h 0 (the heel cap off), c_f
+    changes nothing, bit for bit."""
     ctl, lib = walking.controller.walking, walking.controller.library
     q, v = walking.initial_state(np.zeros(2))
     step = jax.jit(lambda p, s, o: ctl.step(p, s, o, lib))
     params = walking.params.replace(command=jnp.zeros(2, jnp.float32), step_rate_gain=jnp.asarray(1.5, jnp.float32),
                                     step_rate_max=jnp.asarray(2.5, jnp.float32),
                                     foot_moment_cap_heel=jnp.asarray(0.4, jnp.float32))
-    for vx, fast in ((-1.5, True), (None, False)):
+    rates = []
+    # the pelvis 1.5 m/s backward: rho clipped at 2.5; 0.7 m/s: a middle rate; 1.5 m/s inside a 5 m/s dead band: rho 1
+    for vx, dead in ((-1.5, 0.1), (-0.7, 0.1), (-1.5, 5.0)):
+        p = params.replace(step_rate_dead=jnp.asarray(dead, jnp.float32))
         vel = np.array(v, np.float32)
-        if vx is not None:
-            vel[0] = vx  # the pelvis 1.5 m/s backward: rate 1 + 1.5 (1.4 - 0.1) > 2.5, the fastest phase
+        vel[0] = vx
         obs = Obs(jnp.asarray(q, jnp.float32), jnp.asarray(vel), jnp.asarray(0.1, jnp.float32), jnp.zeros(2, jnp.float32))
-        state = ctl.init(params, obs.replace(time=jnp.zeros((), jnp.float32)), v_last=jnp.zeros(2))
-        c0, _, info = step(params, state, obs)
-        c1, _, _ = step(params.replace(foot_moment_cap_heel_fast=jnp.asarray(0.25, jnp.float32)), state, obs)
+        state = ctl.init(p, obs.replace(time=jnp.zeros((), jnp.float32)), v_last=jnp.zeros(2))
+        c0, _, info = step(p, state, obs)
+        c1, _, _ = step(p.replace(foot_moment_cap_heel_fast=jnp.asarray(0.25, jnp.float32)), state, obs)
+        err = float(step_rate_error(info.v_tilde - p.command, p.step_rate_weight, p.step_rate_backward))
+        rho = 1.0 + min(max(1.5 * (err - dead), 0.0), 1.5)
+        rates.append(rho)
         foot = ctl.foot_right if bool(info.stance_right) else ctl.foot_left
-        if fast:
-            assert float(info.u[foot]) > float(c0[foot]) > 0.0  # the toe-up bound binds
-            assert float(c1[foot]) == pytest.approx(0.25 / 0.4 * float(c0[foot]), rel=1e-5)
-        else:
+        assert float(info.u[foot]) > float(c0[foot]) > 0.0  # the toe-up bound binds
+        if rho == 1.0:
             np.testing.assert_array_equal(np.asarray(c1), np.asarray(c0))
+        c = 0.4 + (0.25 - 0.4) * (rho - 1.0) / 1.5
+        assert float(c1[foot]) == pytest.approx(c / 0.4 * float(c0[foot]), rel=1e-4)
+        off = p.replace(foot_moment_cap_heel=jnp.asarray(0.0, jnp.float32))  # the heel cap off: c_f is ignored
+        np.testing.assert_array_equal(np.asarray(step(off, state, obs)[0]),
+                                      np.asarray(step(off.replace(foot_moment_cap_heel_fast=jnp.asarray(0.25)), state, obs)[0]))
+    assert rates[0] == 2.5 and 1.3 < rates[1] < 2.2 and rates[2] == 1.0, rates
 
 
 def test_reference_shifts_the_learning_signal(step_setup):

@@ -334,8 +334,9 @@ def register(sub) -> None:
                    "(repeatable; 'all' for every one): its robots walk it batched, judged within 0.1 m/s")
     a.add_argument("--robots", type=int, default=1, help="with --scenario: robots per scenario (robot 0 from "
                    "the gait's state, the others from perturbed starts)")
-    a.add_argument("--preset", default="paper", help="named parameter set (hzd_jax.control.controller.PRESETS: "
-                   "paper, robust_cpu, robust, robust_push, robust_mismatch); --params, --kp, --kd, --pd-coupling apply on top")
+    a.add_argument("--preset", default="paper", help="named parameter set (hzd_jax.control.controller.PRESETS, e.g. "
+                   "paper, robust_push, robust_mismatch; an unknown name lists them all); --params, --kp, --kd, "
+                   "--pd-coupling apply on top")
     a.add_argument("--params", help="parameter file (JSON {\"params\": {name: value}}, e.g. hzd tune's best_params.json)")
     a.add_argument("--plots", help="folder for Fig. 6/7-style plots")
     a.add_argument("--out", help="write the recorded rollout (.npz)")

@@ -48,9 +48,9 @@ One control step:
     paper's regulator alone at low speed, where it rejects pushes better, the blend at the grid's fast edge, where
     the paper's regulator lets a lateral step-to-step mode grow (docs/results.md, "Walking the grid's fast edge").
     Gait selection limit (ours; Params.gait_select_limit L, 0 = off): v_bar_{k-1} is clipped to v^d +- L before it
-    selects the gait (and before v~ and Delta use it). After a 20 N s push the pushed step averages 0.6 m/s above the
-    command; without the limit the next gait is that fast one, the robot slows under it within the step, and the
-    step after starts with a leg pitch error of 0.2-0.3 rad (measured, MuJoCo C, vx 0.6, 200 N from 0 deg).
+    selects the gait (and before v~ and Delta use it), whenever the two differ by more than L: after a push, so that
+    the next step does not run a gait made for the pushed step's speed (docs/results.md, "Heavy plants"), and at a
+    start from another speed (the lab starts at the command).
  4. Outputs: y = y^a(q) - y^d(tau), dy = Jy qd - dy^d/dtau / T.
  5. Feedforward (eq. 17-20): qdd^d = the library's qdd*(tau) with the floating-base
     x, y accelerations regulated (Sec. IV-B):
@@ -82,8 +82,9 @@ One control step:
     bound is symmetric about the ankle, but the ankle sits 0.05 m ahead of the heel and 0.09 m behind the toe:
     0.7 (l/2) = 0.049 m is 98 % of the heel's lever and 54 % of the toe's, and after a push from behind the
     capped torque spins the new stance foot about its heel (docs/results.md, "Pushes from behind").
-    With Params.foot_moment_cap_heel_fast c_f (0 = off) the heel-side bound moves from c_h toward c_f as the step
-    rate rises (a backward error), so that it is soft only while a push drives the robot backward.
+    With Params.foot_moment_cap_heel_fast c_f (0 = off; only with c_h > 0 and the step rate on) the heel-side bound
+    moves from c_h toward c_f as the step rate rises, so that, with step_rate_backward 1 (`robust_push`), it is
+    soft only while an error drives the robot backward.
  8. Options against model mismatch (ours, not the paper's; off by default, so the paper preset is unchanged):
     * Torque-scale estimate theta (ff_adapt_gain > 0): u_ff <- theta u_ff, and the stance foot cap of 7 also
       scaled by theta (lambda_z is the nominal model's). Derivation: a plant whose rigid-body torques are s x the
@@ -96,7 +97,7 @@ One control step:
       The projection uses the stance leg's hip pitch and knee (joint side), which carry the weight: the stance
       hip roll's feedforward also moves with the lateral state and would bias r. No accelerations are differentiated, so sensing delay and qvel noise enter only through
       the PD torque, averaged over 1 / ff_adapt_gain seconds.
-      With ff_adapt_pd w > 0 the PD torque is scaled by 1 + w (theta - 1) too: a plant that needs theta* x the model's
+      With ff_adapt_pd w > 0 the PD torque is scaled by (1 + w (theta - 1)) too: a plant that needs theta* x the model's
       torque also needs theta* x the PD torque for the same output dynamics, so the gains keep their meaning
       (w 1). The fixed point is unchanged: the plant gets k theta (u_ff + u_pd) = s u_ff, so u_pd = 0 at theta = s / k,
       and r, taken on the unscaled PD torque, keeps its sign.
@@ -232,7 +233,7 @@ class Params:
     ff_adapt_leak: () pull of theta back to 1 [1/s]; ff_adapt_min, ff_adapt_max: () bounds of theta [-]
     ff_adapt_ref: () the projection r that theta holds (it learns from r - ff_adapt_ref): the nominal plant's own
         steady PD share at theta 1 (negative: the springy stance leg), so that theta reads 1 there [-]; 0: off
-    ff_adapt_pd: () w in [0, 1]: the PD torque is scaled by 1 + w (theta - 1) too, so that the output gains keep
+    ff_adapt_pd: () w in [0, 1]: the PD torque is scaled by (1 + w (theta - 1)) too, so that the output gains keep
         their value on a plant that needs theta x the model's torque; 0 (default): only the feedforward is scaled
     out_ki: (9,) integral gains on the outputs y [N m per output unit s] (joint side, like kp); all 0: off
     out_int_leak: () leak of the output integral [1/s]; out_int_limit: () bound on |out_ki I| per output [N m]
@@ -257,8 +258,9 @@ class Params:
         backward one fully; 0 (default): both fully; 1: only a backward error ends the step early
     gait_select_limit: (2,) L (x, y) [m/s]: the step velocity that selects the gait (and that v~ and the foot
         placement refer to) is v_bar_{k-1} clipped to v^d +- L; 0 (default): off, v_bar_{k-1} as in the paper
-    foot_moment_cap_heel_fast: () c_f in [0, 1]: with the step rate on, the heel-side cap is c_h + (c_f - c_h)
-        (r - 1) / (step_rate_max - 1), r the phase rate (c_f at the fastest phase); 0 (default): off, c_h always
+    foot_moment_cap_heel_fast: () c_f in [0, 1]: the heel-side cap is c_h + (c_f - c_h) (rho - 1) / (step_rate_max - 1),
+        rho the phase rate (c_f at the fastest phase); only with foot_moment_cap_heel c_h > 0 and step_rate_gain > 0;
+        0 (default): off, c_h always
     """
 
     kp: jax.Array = dataclasses.field(metadata={"range": (0, 100000.0), "unit": "N m per output unit"})
@@ -373,10 +375,10 @@ PRESET_SOURCES: dict[str, dict[str, str]] = {
     "robust_mismatch": {"command": "robust_push's values plus controller.ff_adapt_pd 1.0 (configs/walk_robustness_heavy_cpu.yaml: "
                                    "30 -> 45/48, none lost), controller.gait_select_limit[x] 0.3 (configs/walk_push_cpu.yaml: "
                                    "85 -> 87/96 alone) and controller.kd_scale 2.7506 -> 3.5758 (x 1.3: with both options "
-                                   "walk_robustness.yaml kept 96 % of its draws with K_d x 1.15-1.3 and 73 % with x 0.7-0.85; "
-                                   "push cut 84 -> 90/96)",
+                                   "walk_robustness.yaml at vx <= 0.9 kept 96 % of its draws with K_d x 1.15-1.3 and 73 % "
+                                   "with x 0.7-0.85; push cut 84 -> 90/96)",
                         "config": "configs/walk_robustness_heavy_cpu.yaml, configs/walk_push_cpu.yaml (hzd compare against "
-                                  "robust_push)",
+                                  "robust_push), configs/walk_robustness.yaml (the K_d scale; GPU)",
                         "code_version": "89d4f3c (options and preset)", "iteration": "-",
                         "results": "docs/results.md#heavy-plants-the-pd-scaled-by-the-estimate"},
 }
