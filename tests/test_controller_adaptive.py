@@ -240,6 +240,27 @@ def test_estimate_converges_to_the_motor_scale_in_mujoco(walking, mj_model):
     assert late[1.0] > 0.85  # the nominal plant's own bias is small
 
 
+def _mujoco_runs(walking, m, cmd, seconds, variants, gain_scale=(1.0, 1.0), **push):
+    """MuJoCo C runs of plant m from the gait's own state at cmd, one per variant {name: overrides} (over the
+    default Params; K_p, K_d then scaled by gain_scale; push: robot_inputs' push arguments): {name: (alive, fail
+    time)}."""
+    from hzd_jax.lab.config import controller_schema
+    from hzd_jax.lab.controller import apply_overrides
+    from hzd_jax.sim import engine as eng
+
+    ids = eng.scene_ids(m)
+    q0, qd0 = walking.initial_state(cmd)
+    setup = eng.make_setup(m, ids, seconds, 1.0)
+    result = {}
+    for name, extra in variants.items():
+        params = apply_overrides(walking.params, controller_schema("walking"), extra, name)
+        params = params.replace(kp=params.kp * gain_scale[0], kd=params.kd * gain_scale[1])
+        robot = eng.robot_inputs(params, cmd, float(m.body_mass[ids.robot_bodies].sum()), **push)
+        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
+        result[name] = (bool(met.alive), float(met.fail_time))
+    return result
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("plant", ["mass 0.8", "motor 1.2"])
 def test_robust_preset_walks_a_plant_that_the_paper_preset_drops(walking, mj_model, plant):
@@ -249,8 +270,6 @@ def test_robust_preset_walks_a_plant_that_the_paper_preset_drops(walking, mj_mod
     import mujoco
 
     from hzd_jax.control.controller import PRESETS
-    from hzd_jax.lab.config import controller_schema
-    from hzd_jax.lab.controller import apply_overrides
     from hzd_jax.sim import engine as eng
 
     m = mj_model.__copy__()
@@ -261,14 +280,8 @@ def test_robust_preset_walks_a_plant_that_the_paper_preset_drops(walking, mj_mod
     else:
         m.actuator_gear[:, 0] *= 1.2
     mujoco.mj_setConst(m, mujoco.MjData(m))
-    q0, qd0 = walking.initial_state(np.zeros(2))
-    setup = eng.make_setup(m, ids, 8.0, 1.0)
-    alive = {}
-    for name in ("paper", "robust"):
-        params = apply_overrides(walking.params, controller_schema("walking"), PRESETS[name], name)
-        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()))
-        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
-        alive[name] = bool(met.alive)
+    result = _mujoco_runs(walking, m, np.zeros(2), 8.0, {name: PRESETS[name] for name in ("paper", "robust")})
+    alive = {name: r[0] for name, r in result.items()}
     assert alive == {"paper": False, "robust": True}, alive
 
 
@@ -278,22 +291,10 @@ def test_heel_cap_and_step_rate_survive_a_push_from_behind(walking, mj_model):
     (the new stance foot spins about its heel at the eq. 4 cap: measured 0.23 s after the push); with the heel-side
     cap and the step-time adaptation (foot_moment_cap_heel 0.4, step_rate_gain 1 s/m) it walks on to 6 s."""
     from hzd_jax.control.controller import PRESETS
-    from hzd_jax.lab.config import controller_schema
-    from hzd_jax.lab.controller import apply_overrides
-    from hzd_jax.sim import engine as eng
 
-    m = mj_model
-    ids = eng.scene_ids(m)
-    q0, qd0 = walking.initial_state(np.zeros(2))
-    setup = eng.make_setup(m, ids, 6.0, 1.0)
-    result = {}
-    for name, extra in (("robust", {}),
-                        ("option", {"controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.0})):
-        params = apply_overrides(walking.params, controller_schema("walking"), {**PRESETS["robust"], **extra}, name)
-        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()),
-                                 push_force=(-200.0, 0.0, 0.0), push_time=3.0, push_phase=0.5, push_duration=0.1)
-        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
-        result[name] = (bool(met.alive), float(met.fail_time))
+    option = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.0}
+    result = _mujoco_runs(walking, mj_model, np.zeros(2), 6.0, {"robust": PRESETS["robust"], "option": option},
+                          push_force=(-200.0, 0.0, 0.0), push_time=3.0, push_phase=0.5, push_duration=0.1)
     assert not result["robust"][0] and 3.0 < result["robust"][1] < 3.5, result
     assert result["option"][0], result
 
@@ -329,22 +330,10 @@ def test_sagittal_backward_step_rate_survives_a_sideways_push(walking, mj_model)
     1.5 s after it on the referenced one); `robust_push` (the
     step rate on the backward sagittal error only) walks on to 5 s."""
     from hzd_jax.control.controller import PRESETS
-    from hzd_jax.lab.config import controller_schema
-    from hzd_jax.lab.controller import apply_overrides
-    from hzd_jax.sim import engine as eng
 
-    m = mj_model
-    ids = eng.scene_ids(m)
-    q0, qd0 = walking.initial_state(np.zeros(2))
-    setup = eng.make_setup(m, ids, 5.0, 1.0)
     norm2 = {**PRESETS["robust"], "controller.foot_moment_cap_heel": 0.4, "controller.step_rate_gain": 1.0}
-    result = {}
-    for name, ov in (("2-norm", norm2), ("robust_push", PRESETS["robust_push"])):
-        params = apply_overrides(walking.params, controller_schema("walking"), ov, name)
-        robot = eng.robot_inputs(params, np.zeros(2), float(m.body_mass[ids.robot_bodies].sum()),
-                                 push_force=(0.0, 150.0, 0.0), push_time=3.0, push_phase=0.1, push_duration=0.1)
-        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
-        result[name] = (bool(met.alive), float(met.fail_time))
+    result = _mujoco_runs(walking, mj_model, np.zeros(2), 5.0, {"2-norm": norm2, "robust_push": PRESETS["robust_push"]},
+                          push_force=(0.0, 150.0, 0.0), push_time=3.0, push_phase=0.1, push_duration=0.1)
     assert not result["2-norm"][0] and 3.0 < result["2-norm"][1] < 5.0, result
     assert result["robust_push"][0], result
 
@@ -363,27 +352,6 @@ def test_robust_push_walks_the_grids_fast_edge_in_mujoco():
     assert s["survived"] and s["velocity_error"] <= 0.05, (s["survived"], s["velocity_error"])
 
 
-def _robust_push_runs(walking, m, cmd, seconds, variants, gain_scale=(1.0, 1.0), **push):
-    """MuJoCo C runs of `robust_push` plus each variant's overrides on plant m from the gait's own state at cmd:
-    {name: (alive, fail time)}."""
-    from hzd_jax.control.controller import PRESETS
-    from hzd_jax.lab.config import controller_schema
-    from hzd_jax.lab.controller import apply_overrides
-    from hzd_jax.sim import engine as eng
-
-    ids = eng.scene_ids(m)
-    q0, qd0 = walking.initial_state(cmd)
-    setup = eng.make_setup(m, ids, seconds, 1.0)
-    result = {}
-    for name, extra in variants.items():
-        params = apply_overrides(walking.params, controller_schema("walking"), {**PRESETS["robust_push"], **extra}, name)
-        params = params.replace(kp=params.kp * gain_scale[0], kd=params.kd * gain_scale[1])
-        robot = eng.robot_inputs(params, cmd, float(m.body_mass[ids.robot_bodies].sum()), **push)
-        met, _ = eng.rollout_mujoco(m, setup, walking.controller, robot, q0, qd0)
-        result[name] = (bool(met.alive), float(met.fail_time))
-    return result
-
-
 @pytest.mark.slow
 def test_pd_scaled_by_the_estimate_walks_a_heavy_plant_on_weak_motors(walking, mj_model):
     """MuJoCo C, flat ground, vx 0.6, 7 s: mass x 1.15 on motors x 0.82 (1.40 x the model's torque) with the output
@@ -392,6 +360,7 @@ def test_pd_scaled_by_the_estimate_walks_a_heavy_plant_on_weak_motors(walking, m
     with the PD torque scaled by the estimate too (ff_adapt_pd 1) it walks."""
     import mujoco
 
+    from hzd_jax.control.controller import PRESETS
     from hzd_jax.sim import engine as eng
 
     m = mj_model.__copy__()
@@ -400,8 +369,9 @@ def test_pd_scaled_by_the_estimate_walks_a_heavy_plant_on_weak_motors(walking, m
     m.body_inertia[ids.robot_bodies] *= 1.15
     m.actuator_gear[:, 0] *= 0.82
     mujoco.mj_setConst(m, mujoco.MjData(m))
-    result = _robust_push_runs(walking, m, np.array([0.6, 0.0]), 7.0,
-                               {"robust_push": {}, "pd": {"controller.ff_adapt_pd": 1.0}}, gain_scale=(0.75, 0.79))
+    rp = PRESETS["robust_push"]
+    result = _mujoco_runs(walking, m, np.array([0.6, 0.0]), 7.0,
+                          {"robust_push": rp, "pd": {**rp, "controller.ff_adapt_pd": 1.0}}, gain_scale=(0.75, 0.79))
     assert not result["robust_push"][0] and 3.0 < result["robust_push"][1] < 5.0, result
     assert result["pd"][0], result
 
@@ -411,8 +381,11 @@ def test_gait_select_limit_survives_a_forward_push_at_speed(walking, mj_model):
     """MuJoCo C, flat ground, vx 0.6: 200 N for 0.1 s forward (0 deg) at phase 0.5 after 3 s. `robust_push` selects
     the next-but-one gait from the pushed step's average (1.23 m/s), slows under it and falls (measured:
     `joint_limit` at 3.985 s); with the selection held within 0.3 m/s of the command it walks on to 6 s."""
-    result = _robust_push_runs(walking, mj_model, np.array([0.6, 0.0]), 6.0,
-                               {"robust_push": {}, "limit": {"controller.gait_select_limit[x]": 0.3}},
-                               push_force=(200.0, 0.0, 0.0), push_time=3.0, push_phase=0.5, push_duration=0.1)
+    from hzd_jax.control.controller import PRESETS
+
+    rp = PRESETS["robust_push"]
+    result = _mujoco_runs(walking, mj_model, np.array([0.6, 0.0]), 6.0,
+                          {"robust_push": rp, "limit": {**rp, "controller.gait_select_limit[x]": 0.3}},
+                          push_force=(200.0, 0.0, 0.0), push_time=3.0, push_phase=0.5, push_duration=0.1)
     assert not result["robust_push"][0] and 3.0 < result["robust_push"][1] < 4.5, result
     assert result["limit"][0], result
